@@ -1,0 +1,1 @@
+"""Autopilot side: depth estimation, trajectories and depth controllers (I/O-free core)."""

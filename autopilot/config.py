@@ -1,0 +1,50 @@
+"""Autopilot configuration: the ``[autopilot]`` table of a TOML config or preset."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from autopilot.control.asmc import AdaptiveSlidingModeController, AsmcParams
+from autopilot.control.base import ControllerKind, DepthController, ModelParams
+from autopilot.control.pid import PidCascadeController, PidParams
+from autopilot.control.smc import SlidingModeController, SmcParams
+from autopilot.estimator import EstimatorParams
+from autopilot.trajectory import TrajectoryLimits
+from depthpilot.config import from_mapping, require
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class AutopilotConfig:
+    """Estimator, controller choice and gains, trajectory limits and loop rate."""
+
+    control_rate_hz: float = 100.0
+    controller: ControllerKind = ControllerKind.ASMC
+    model: ModelParams = field(default_factory=ModelParams)
+    smc: SmcParams = field(default_factory=SmcParams)
+    asmc: AsmcParams = field(default_factory=AsmcParams)
+    pid: PidParams = field(default_factory=PidParams)
+    estimator: EstimatorParams = field(default_factory=EstimatorParams)
+    trajectory: TrajectoryLimits = field(default_factory=TrajectoryLimits)
+    depth_limit_m: float = 100.0
+    """Deepest allowed depth (m); deeper setpoints are refused, deeper estimates surface."""
+
+    def __post_init__(self) -> None:
+        require(1 <= self.control_rate_hz <= 1000, "control_rate_hz must be in [1, 1000]")
+        require(self.depth_limit_m > 0, "depth_limit_m must be > 0")
+
+
+def make_controller(config: AutopilotConfig, kind: ControllerKind | None = None) -> DepthController:
+    """Build the controller ``kind`` (default: ``config.controller``)."""
+    kind = kind or config.controller
+    if kind is ControllerKind.SMC:
+        return SlidingModeController(config.smc, config.model)
+    if kind is ControllerKind.ASMC:
+        return AdaptiveSlidingModeController(config.asmc, config.model)
+    return PidCascadeController(config.pid, config.model)
+
+
+def autopilot_config_from_toml(doc: Mapping[str, Any]) -> AutopilotConfig:
+    """Build from a parsed TOML document (its ``[autopilot]`` table; other tables are ignored)."""
+    return from_mapping(AutopilotConfig, doc.get("autopilot", {}), "autopilot")

@@ -1,0 +1,1 @@
+"""Depth controllers behind one interface: (estimate, reference, dt) -> thrust and internals."""

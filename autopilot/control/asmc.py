@@ -1,0 +1,119 @@
+"""The paper's adaptive sliding-mode controller, eqs. (9)-(17), with a bounded-adaptation option.
+
+    s   = z~' + lambda z~                                     # eq. (2)
+    s'  = z~'' + lambda z~'                                   # eq. (9), with tildes (I3)
+    u   = c z'|z'| + m (z_d'' - lambda z~') - k1 s - k2 s'    # eq. (12), I1, I2
+    k_i = theta_i + eta + mu_i                                # eq. (14)
+    theta_i' = f |e~| |gamma_i|,  gamma = [s, s']             # eqs. (10), (16)
+    e~  = z~'' + alpha z~'                                    # eq. (17), with tildes (I4)
+
+Algebraic loop: s' contains z'', which depends on u through eq. (1). We close it causally, as a
+sampled controller must: s' uses the estimator's z'' (which reflects the thrust of the previous
+step). The implied fixed-point iteration u_k = g - (k2 / m) u_{k-1} contracts when k2 < m, which
+the gains stay far below (docs/derivations.md, section "Algebraic loop").
+
+Adaptation (16) only grows theta; under sensor noise |e~| |gamma_i| never averages to zero and
+theta drifts without bound. ``AdaptationMode.ROBUST`` adds a dead-zone on |e~|, sigma-modification
+towards theta_i(0) and a projection onto [0, theta_max]; ``PAPER`` is eq. (16) exactly.
+Anti-windup: no adaptation while the thrust is saturated, in both modes.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+from autopilot.control.base import ModelParams, clip
+from autopilot.types import ControlOutput, Reference, StateEstimate
+from depthpilot.config import require
+
+
+class AdaptationMode(enum.Enum):
+    """Adaptive-law variant."""
+
+    PAPER = "paper"
+    """Eq. (16) as printed: theta only grows."""
+    ROBUST = "robust"
+    """Dead-zone + sigma-modification + projection: theta stays bounded under noise."""
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class AsmcParams:
+    """Paper values: lambda = 0.6, eta = 0.1, f = 0.5, alpha = 0.8. mu_i, theta_i(0): ours."""
+
+    lambda_per_s: float = 0.6
+    eta: float = 0.1
+    """eta of eq. (14) (N/(m/s) for k1, N/(m/s^2) for k2)."""
+    mu_1: float = 3.7
+    mu_2: float = 0.0
+    theta_1_initial: float = 0.0
+    theta_2_initial: float = 0.0
+    adaptation_rate: float = 0.5
+    """f of eq. (16)."""
+    alpha_per_s: float = 0.8
+    """alpha of eq. (17); eq. (15) requires lambda < alpha."""
+    adaptation: AdaptationMode = AdaptationMode.PAPER
+    deadzone_m_s2: float = 0.05
+    """ROBUST: |e~| below this (m/s^2) does not adapt."""
+    leakage_per_s: float = 0.01
+    """ROBUST: sigma of the sigma-modification (1/s)."""
+    theta_max: float = 20.0
+    """ROBUST: projection bound on theta_i."""
+
+    def __post_init__(self) -> None:
+        require(self.lambda_per_s > 0, "lambda_per_s must be > 0")
+        require(self.alpha_per_s > self.lambda_per_s, "eq. (15) requires lambda < alpha")
+        require(self.eta > 0, "eta must be > 0")
+        require(self.mu_1 >= 0 and self.mu_2 >= 0, "mu_1 and mu_2 must be >= 0")
+        require(self.theta_1_initial >= 0 and self.theta_2_initial >= 0,
+                "theta initial values must be >= 0")
+        require(self.adaptation_rate >= 0, "adaptation_rate must be >= 0")
+        require(self.deadzone_m_s2 >= 0, "deadzone_m_s2 must be >= 0")
+        require(self.leakage_per_s >= 0, "leakage_per_s must be >= 0")
+        require(self.theta_max > max(self.theta_1_initial, self.theta_2_initial),
+                "theta_max must exceed the initial thetas")
+
+
+class AdaptiveSlidingModeController:
+    """ASMC of eqs. (9)-(17); see the module docstring for the interpretations."""
+
+    def __init__(self, params: AsmcParams, model: ModelParams) -> None:
+        self.params = params
+        self.model = model
+        self.theta_1 = params.theta_1_initial
+        self.theta_2 = params.theta_2_initial
+
+    def reset(self) -> None:
+        self.theta_1 = self.params.theta_1_initial
+        self.theta_2 = self.params.theta_2_initial
+
+    def _adapt(self, theta: float, theta_0: float, drive: float, dt_s: float) -> float:
+        p = self.params
+        if p.adaptation is AdaptationMode.PAPER:
+            return theta + dt_s * drive  # eq. (16), forward Euler
+        theta += dt_s * (drive - p.leakage_per_s * (theta - theta_0))
+        return min(max(theta, 0.0), p.theta_max)
+
+    def update(self, estimate: StateEstimate, reference: Reference, dt_s: float) -> ControlOutput:
+        p, m = self.params, self.model
+        lam = p.lambda_per_s
+        w = estimate.heave_rate_m_s
+        err_m = estimate.depth_m - reference.depth_m  # eq. (3)
+        err_rate = w - reference.rate_m_s  # eq. (19)
+        err_accel = estimate.heave_accel_m_s2 - reference.accel_m_s2
+        s = err_rate + lam * err_m  # eq. (2)
+        s_dot = err_accel + lam * err_rate  # eq. (9)
+        k1 = self.theta_1 + p.eta + p.mu_1  # eq. (14)
+        k2 = self.theta_2 + p.eta + p.mu_2
+        demand = (m.drag_kg_m * w * abs(w) + m.mass_kg * (reference.accel_m_s2 - lam * err_rate)
+                  - k1 * s - k2 * s_dot)  # eq. (12)
+        thrust = clip(demand, m.thrust_limit_n)
+        saturated = thrust != demand
+        if not saturated and dt_s > 0.0:
+            e_tilde = abs(err_accel + p.alpha_per_s * err_rate)  # eq. (17)
+            if p.adaptation is AdaptationMode.ROBUST:
+                e_tilde = max(0.0, e_tilde - p.deadzone_m_s2)
+            rate = p.adaptation_rate * e_tilde
+            self.theta_1 = self._adapt(self.theta_1, p.theta_1_initial, rate * abs(s), dt_s)
+            self.theta_2 = self._adapt(self.theta_2, p.theta_2_initial, rate * abs(s_dot), dt_s)
+        return ControlOutput(thrust, demand, saturated, s, s_dot, k1, k2, self.theta_1, self.theta_2)

@@ -1,0 +1,53 @@
+"""Controller interface and shared helpers."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+from typing import Protocol
+
+from autopilot.types import ControlOutput, Reference, StateEstimate
+from depthpilot.config import require
+
+
+class ControllerKind(enum.Enum):
+    """Which depth controller runs."""
+
+    SMC = "smc"
+    ASMC = "asmc"
+    PID = "pid"
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class ModelParams:
+    """The controller's nominal model of eq. (1) (paper: m and c perfectly known)."""
+
+    mass_kg: float = 55.0
+    drag_kg_m: float = 250.0
+    thrust_limit_n: float = 100.0
+    """Saturation of the thrust command (N); at most the thruster's maximum."""
+
+    def __post_init__(self) -> None:
+        require(self.mass_kg > 0, "mass_kg must be > 0")
+        require(self.drag_kg_m >= 0, "drag_kg_m must be >= 0")
+        require(self.thrust_limit_n > 0, "thrust_limit_n must be > 0")
+
+
+class DepthController(Protocol):
+    """One control step: thrust (N, + down) for ``estimate`` against ``reference``."""
+
+    def update(self, estimate: StateEstimate, reference: Reference, dt_s: float) -> ControlOutput:
+        ...
+
+    def reset(self) -> None:
+        """Forget internal state (integrators, adaptive gains) as at start-up."""
+
+
+def sat(x: float) -> float:
+    """Saturation function of eq. (7): x clipped to [-1, 1]."""
+    return -1.0 if x < -1.0 else (1.0 if x > 1.0 else x)
+
+
+def clip(value: float, limit: float) -> float:
+    """``value`` clipped to [-limit, limit]."""
+    return -limit if value < -limit else (limit if value > limit else value)

@@ -1,0 +1,45 @@
+"""Value types passed between estimator, trajectory and controllers. z is positive down (NED)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class StateEstimate:
+    """Estimated heave state: depth (m), heave rate (m/s), heave acceleration (m/s^2), + down."""
+
+    depth_m: float
+    heave_rate_m_s: float
+    heave_accel_m_s2: float
+
+
+@dataclass(frozen=True, slots=True)
+class Reference:
+    """Desired depth z_d (m) and its derivatives z_d' (m/s), z_d'' (m/s^2), + down."""
+
+    depth_m: float
+    rate_m_s: float
+    accel_m_s2: float
+
+
+@dataclass(frozen=True, slots=True)
+class ControlOutput:
+    """A controller's thrust and internals, for actuation and telemetry.
+
+    ``thrust_n`` is the saturated command (N, + pushes down); ``thrust_demand_n`` the value before
+    saturation. ``s``/``s_dot`` are the sliding variable and its derivative for SMC/ASMC (depth
+    and heave-rate errors for PID); ``gain_1``/``gain_2`` are k1/k2 (K and 0 for SMC, kp/ki for
+    PID); ``theta_1``/``theta_2`` the adaptive estimates (0 where there are none; PID reports its
+    integrator as theta_1, in N).
+    """
+
+    thrust_n: float
+    thrust_demand_n: float
+    saturated: bool
+    s: float
+    s_dot: float
+    gain_1: float
+    gain_2: float
+    theta_1: float
+    theta_2: float

@@ -1,0 +1,1 @@
+"""Ground side: the ground-station CLI, in-process scenario runner, metrics and plots."""

@@ -1,0 +1,7 @@
+"""``python -m ground``."""
+
+import sys
+
+from ground.cli import main
+
+sys.exit(main())

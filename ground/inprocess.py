@@ -1,0 +1,104 @@
+"""Run a scenario with the plant and the autopilot core wired directly, no processes (``--fast``).
+
+The sensor sample and the thrust command pass through the same wire conversions the MAVLink link
+applies (float32 hPa, float32 normalized thrust), so this path and the real stack see the same
+numbers. Order within a control period, as in lockstep: sample at t_k, estimate, control, then
+hold the thrust over [t_k, t_k+1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from autopilot.config import AutopilotConfig
+from autopilot.control.base import ControllerKind
+from autopilot.core import DepthLoop
+from autopilot.trajectory import DepthTrajectory
+from depthpilot.config import ConfigError
+from depthpilot.wire import (
+    pressure_pa_to_wire_hpa,
+    thrust_n_to_wire_control,
+    wire_hpa_to_pressure_pa,
+)
+from sitl.config import SitlConfig
+from sitl.sim import VehicleSim
+
+
+@dataclass(frozen=True, slots=True)
+class RunRecord:
+    """Time series of one run, one row per control step (SI units, z + down)."""
+
+    time_s: np.ndarray
+    depth_true_m: np.ndarray
+    rate_true_m_s: np.ndarray
+    accel_true_m_s2: np.ndarray
+    depth_measured_m: np.ndarray
+    """Depth from the latest pressure sample (NaN when none arrived)."""
+    depth_est_m: np.ndarray
+    rate_est_m_s: np.ndarray
+    accel_est_m_s2: np.ndarray
+    depth_ref_m: np.ndarray
+    rate_ref_m_s: np.ndarray
+    accel_ref_m_s2: np.ndarray
+    thrust_n: np.ndarray
+    """Thrust commanded (N) after the wire round trip."""
+    s: np.ndarray
+    s_dot: np.ndarray
+    gain_1: np.ndarray
+    gain_2: np.ndarray
+    theta_1: np.ndarray
+    theta_2: np.ndarray
+    disturbance_n: np.ndarray
+
+    @property
+    def error_m(self) -> np.ndarray:
+        """True depth minus desired depth (m)."""
+        return self.depth_true_m - self.depth_ref_m
+
+
+def run_inprocess(sitl: SitlConfig, autopilot: AutopilotConfig, trajectory: DepthTrajectory,
+                  duration_s: float, *, controller: ControllerKind | None = None) -> RunRecord:
+    """Fly ``trajectory`` for ``duration_s`` seconds and record every control step."""
+    sim = VehicleSim(sitl)
+    loop = DepthLoop(autopilot, trajectory, controller)
+    ratio = sitl.plant.physics_rate_hz / autopilot.control_rate_hz
+    if abs(ratio - round(ratio)) > 1e-9:
+        raise ConfigError("physics_rate_hz must be a whole multiple of control_rate_hz")
+    ticks_per_control = round(ratio)
+    n_steps = round(duration_s * autopilot.control_rate_hz) + 1
+    names = [f.name for f in fields(RunRecord)]
+    cols = {name: np.empty(n_steps) for name in names}
+    max_thrust_n = sitl.thruster.max_thrust_n
+    est_params = autopilot.estimator
+    pending_pa: float | None = None
+    for j in range(n_steps):
+        # Samples due within the last control period (at most one at equal rates) reach the
+        # autopilot at its next step, as they would over the link.
+        if sim.sample_due():
+            sample = sim.sense()
+            if sample is not None:
+                pending_pa = wire_hpa_to_pressure_pa(pressure_pa_to_wire_hpa(sample.pressure_pa))
+        truth = sim.truth()
+        step = loop.step(sim.time_s, pending_pa)
+        measured = (est_params.depth_from_pressure_m(pending_pa) if pending_pa is not None
+                    else np.nan)
+        pending_pa = None
+        command = thrust_n_to_wire_control(step.output.thrust_n, max_thrust_n)
+        out, est, ref = step.output, step.estimate, step.reference
+        row = (sim.time_s, truth.depth_m, truth.heave_rate_m_s, truth.heave_accel_m_s2, measured,
+               est.depth_m, est.heave_rate_m_s, est.heave_accel_m_s2, ref.depth_m, ref.rate_m_s,
+               ref.accel_m_s2, command * max_thrust_n, out.s, out.s_dot, out.gain_1, out.gain_2,
+               out.theta_1, out.theta_2, sim.last_disturbance_n)
+        for name, value in zip(names, row, strict=True):
+            cols[name][j] = value
+        if j + 1 < n_steps:
+            for _ in range(ticks_per_control):
+                sim.advance(command)
+                if sim.sample_due() and sim.tick % ticks_per_control != 0:
+                    sample = sim.sense()
+                    if sample is not None:
+                        pending_pa = wire_hpa_to_pressure_pa(
+                            pressure_pa_to_wire_hpa(sample.pressure_pa))
+    return RunRecord(**cols)

@@ -1,0 +1,168 @@
+"""The paper's eight scenarios plus two, run in process, summarized and plotted.
+
+Scenario ids follow the paper's figures: fig1-fig3 SMC from z(0) = 0, 1, -1 m; fig4-fig6 ASMC;
+fig7/fig8 SMC/ASMC with sensor noise from z(0) = 0; fig9/fig10 (ours) with noise from -1 m.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from autopilot.config import AutopilotConfig, autopilot_config_from_toml
+from autopilot.control.base import ControllerKind
+from autopilot.estimator import EstimatorKind
+from autopilot.trajectory import paper_trajectory
+from depthpilot.config import ConfigError, from_mapping, load_toml, require
+from ground.inprocess import RunRecord, run_inprocess
+from ground.metrics import rmse_after, time_to_converge_s, total_variation_per_s
+from sitl.config import SitlConfig, sitl_config_from_toml
+
+METRICS_COLUMNS = ("scenario", "controller", "z0_m", "noise", "thrust_t0_n", "peak_thrust_n",
+                   "t_converge_s", "rmse_after20_m", "chattering_n_per_s", "peak_gain")
+PRESETS = ("paper", "tuned")
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class ScenarioSettings:
+    """The ``[scenarios]`` table of a preset."""
+
+    duration_s: float = 60.0
+    noise_m: float = 0.02
+    noiseless_estimator: EstimatorKind = EstimatorKind.NONE
+    noisy_estimator: EstimatorKind = EstimatorKind.KALMAN
+
+    def __post_init__(self) -> None:
+        require(self.duration_s > 20.0, "duration_s must be > 20 (RMSE is taken after 20 s)")
+        require(self.noise_m > 0, "noise_m must be > 0")
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    """One run: controller, initial depth (m) and whether the sensor is noisy."""
+
+    name: str
+    controller: ControllerKind
+    z0_m: float
+    noisy: bool
+    title: str
+
+
+SCENARIOS = (
+    Scenario("fig1", ControllerKind.SMC, 0.0, False, "Fig. 1: conventional SMC, z(0) = 0 m"),
+    Scenario("fig2", ControllerKind.SMC, 1.0, False, "Fig. 2: conventional SMC, z(0) = 1 m"),
+    Scenario("fig3", ControllerKind.SMC, -1.0, False, "Fig. 3: conventional SMC, z(0) = -1 m"),
+    Scenario("fig4", ControllerKind.ASMC, 0.0, False, "Fig. 4: ASMC, z(0) = 0 m"),
+    Scenario("fig5", ControllerKind.ASMC, 1.0, False, "Fig. 5: ASMC, z(0) = 1 m"),
+    Scenario("fig6", ControllerKind.ASMC, -1.0, False, "Fig. 6: ASMC, z(0) = -1 m"),
+    Scenario("fig7", ControllerKind.SMC, 0.0, True, "Fig. 7: conventional SMC with noise, z(0) = 0 m"),
+    Scenario("fig8", ControllerKind.ASMC, 0.0, True, "Fig. 8: ASMC with noise, z(0) = 0 m"),
+    Scenario("fig9", ControllerKind.SMC, -1.0, True, "Extra: conventional SMC with noise, z(0) = -1 m"),
+    Scenario("fig10", ControllerKind.ASMC, -1.0, True, "Extra: ASMC with noise, z(0) = -1 m"),
+)
+
+
+@dataclass(frozen=True, slots=True)
+class Preset:
+    """A named set of SITL, autopilot and scenario settings."""
+
+    name: str
+    sitl: SitlConfig
+    autopilot: AutopilotConfig
+    scenarios: ScenarioSettings
+
+
+def load_preset(name: str) -> Preset:
+    """Load ``paper`` or ``tuned`` from the package's presets."""
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
+    with resources.as_file(resources.files("ground") / "presets" / f"{name}.toml") as path:
+        return preset_from_toml(name, load_toml(Path(path)))
+
+
+def preset_from_toml(name: str, doc: Mapping[str, Any]) -> Preset:
+    """Build a preset from a parsed TOML document with [scenarios], [sitl] and [autopilot]."""
+    unknown = sorted(set(doc) - {"scenarios", "sitl", "autopilot"})
+    if unknown:
+        raise ConfigError(f"{name}: unknown table(s) {', '.join(unknown)}")
+    return Preset(name, sitl_config_from_toml(doc), autopilot_config_from_toml(doc),
+                  from_mapping(ScenarioSettings, doc.get("scenarios", {}), "scenarios"))
+
+
+def scenario_configs(preset: Preset, scenario: Scenario) -> tuple[SitlConfig, AutopilotConfig]:
+    """The SITL and autopilot configs of ``scenario`` under ``preset``."""
+    sc = preset.scenarios
+    noise_m = sc.noise_m if scenario.noisy else 0.0
+    sitl = dataclasses.replace(
+        preset.sitl, initial_depth_m=scenario.z0_m,
+        sensor=dataclasses.replace(preset.sitl.sensor, noise_depth_m=noise_m))
+    kind = sc.noisy_estimator if scenario.noisy else sc.noiseless_estimator
+    ap = dataclasses.replace(
+        preset.autopilot, controller=scenario.controller,
+        estimator=dataclasses.replace(preset.autopilot.estimator, kind=kind))
+    return sitl, ap
+
+
+def run_scenario(preset: Preset, scenario: Scenario) -> RunRecord:
+    """Fly one scenario in process."""
+    sitl, ap = scenario_configs(preset, scenario)
+    duration = preset.scenarios.duration_s
+    return run_inprocess(sitl, ap, paper_trajectory(duration), duration)
+
+
+def scenario_metrics(preset: Preset, scenario: Scenario, record: RunRecord) -> dict[str, Any]:
+    """One metrics.csv row (units in the column names; error against ground truth)."""
+    t, err, u = record.time_s, record.error_m, record.thrust_n
+    peak_gain = float(max(record.gain_1.max(), record.gain_2.max()))
+    return {
+        "scenario": scenario.name,
+        "controller": scenario.controller.value,
+        "z0_m": scenario.z0_m,
+        "noise": preset.scenarios.noise_m if scenario.noisy else 0.0,
+        "thrust_t0_n": float(u[0]),
+        "peak_thrust_n": float(abs(u).max()),
+        "t_converge_s": time_to_converge_s(t, err),
+        "rmse_after20_m": rmse_after(t, err, 20.0),
+        "chattering_n_per_s": total_variation_per_s(t, u),
+        "peak_gain": peak_gain,
+    }
+
+
+def write_metrics_csv(rows: Iterable[Mapping[str, Any]], path: Path) -> None:
+    """Write rows with exactly :data:`METRICS_COLUMNS`; floats with 6 significant digits."""
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=METRICS_COLUMNS)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) and not math.isnan(v)
+                                 else ("nan" if isinstance(v, float) else v))
+                             for k, v in row.items()})
+
+
+def run_paper(preset: Preset, out_dir: Path, *, plot: bool = True,
+              progress: Callable[[Scenario], None] | None = None,
+              only: Iterable[str] | None = None) -> list[dict[str, Any]]:
+    """Run the scenarios (all, or those named in ``only``), write metrics.csv and figures."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    wanted = set(only) if only is not None else None
+    rows = []
+    for scenario in SCENARIOS:
+        if wanted is not None and scenario.name not in wanted:
+            continue
+        record = run_scenario(preset, scenario)
+        rows.append(scenario_metrics(preset, scenario, record))
+        if plot:
+            from ground.plots import plot_scenario
+
+            plot_scenario(record, scenario.title + f" [{preset.name}]",
+                          out_dir / f"{scenario.name}_{scenario.controller.value}.png")
+        if progress is not None:
+            progress(scenario)
+    write_metrics_csv(rows, out_dir / "metrics.csv")
+    return rows

@@ -1,0 +1,1 @@
+"""Vehicle side: heave dynamics, disturbance, thruster and pressure sensor (I/O-free core)."""

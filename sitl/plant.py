@@ -1,0 +1,111 @@
+"""Heave dynamics of the vehicle, eq. (1) of the paper, integrated with fixed-step RK4.
+
+Frame: z is depth, positive down (NED), in metres; heave rate and acceleration are its time
+derivatives. Forces are along +z (down): thrust ``u`` > 0 pushes the vehicle deeper.
+
+    m(t) z'' + c(t) z'|z'| + d + b = u                                      # eq. (1)
+
+The paper prints ``c z'|z|``; quadratic (Morison) damping is ``c z'|z'|`` (docs/derivations.md,
+interpretation I1). ``b`` is the net buoyancy force (N, positive = positively buoyant, i.e. it
+pushes up, towards -z); the paper has none (b = 0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from depthpilot.config import require
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class PlantParams:
+    """Heave plant parameters. Paper values: m = 55 kg, c = 250 kg/m, +-10 % at 0.05 Hz."""
+
+    mass_kg: float = 55.0
+    """Rigid-body plus added mass m (kg)."""
+    drag_kg_m: float = 250.0
+    """Quadratic damping coefficient c (kg/m)."""
+    mass_variation: float = 0.1
+    """Relative amplitude a_m of m(t) = m (1 + a_m sin(2 pi f_m t)); 0 disables."""
+    mass_variation_freq_hz: float = 0.05
+    """f_m (Hz); the paper's sin(0.1 pi t) is 0.05 Hz."""
+    drag_variation: float = 0.1
+    """Relative amplitude a_c of c(t) = c (1 + a_c sin(2 pi f_c t)); 0 disables."""
+    drag_variation_freq_hz: float = 0.05
+    """f_c (Hz)."""
+    net_buoyancy_n: float = 0.0
+    """Net buoyancy b (N), positive pushes up (towards the surface)."""
+    physics_rate_hz: float = 1000.0
+    """RK4 step rate (Hz)."""
+
+    def __post_init__(self) -> None:
+        require(self.mass_kg > 0, "mass_kg must be > 0")
+        require(self.drag_kg_m >= 0, "drag_kg_m must be >= 0")
+        require(0 <= self.mass_variation < 1, "mass_variation must be in [0, 1)")
+        require(0 <= self.drag_variation < 1, "drag_variation must be in [0, 1)")
+        require(self.mass_variation_freq_hz >= 0, "mass_variation_freq_hz must be >= 0")
+        require(self.drag_variation_freq_hz >= 0, "drag_variation_freq_hz must be >= 0")
+        require(math.isfinite(self.net_buoyancy_n), "net_buoyancy_n must be finite")
+        require(10 <= self.physics_rate_hz <= 100_000, "physics_rate_hz must be in [10, 100000]")
+
+    def mass_at(self, time_s: float) -> float:
+        """m(t) (kg)."""
+        w = 2.0 * math.pi * self.mass_variation_freq_hz
+        return self.mass_kg * (1.0 + self.mass_variation * math.sin(w * time_s))
+
+    def drag_at(self, time_s: float) -> float:
+        """c(t) (kg/m)."""
+        w = 2.0 * math.pi * self.drag_variation_freq_hz
+        return self.drag_kg_m * (1.0 + self.drag_variation * math.sin(w * time_s))
+
+
+@dataclass(frozen=True, slots=True)
+class TrueState:
+    """Ground truth of the heave channel at ``time_s``; z positive down (m, m/s, m/s^2)."""
+
+    time_s: float
+    depth_m: float
+    heave_rate_m_s: float
+    heave_accel_m_s2: float
+
+
+class HeavePlant:
+    """Integrates eq. (1) with RK4; thrust and disturbance are held constant over a step."""
+
+    def __init__(self, params: PlantParams, *, depth_m: float = 0.0, heave_rate_m_s: float = 0.0,
+                 time_s: float = 0.0) -> None:
+        self.params = params
+        self.time_s = time_s
+        self.depth_m = depth_m
+        self.heave_rate_m_s = heave_rate_m_s
+        self.heave_accel_m_s2 = self.acceleration(time_s, heave_rate_m_s, 0.0, 0.0)
+
+    def acceleration(self, time_s: float, heave_rate_m_s: float, thrust_n: float,
+                     disturbance_n: float) -> float:
+        """z'' from eq. (1): (u - c(t) z'|z'| - d - b) / m(t) (m/s^2)."""
+        p = self.params
+        drag_n = p.drag_at(time_s) * heave_rate_m_s * abs(heave_rate_m_s)
+        return (thrust_n - drag_n - disturbance_n + (-p.net_buoyancy_n)) / p.mass_at(time_s)
+
+    def step(self, thrust_n: float, disturbance_n: float, dt_s: float) -> None:
+        """Advance by ``dt_s`` seconds with classical fourth-order Runge-Kutta."""
+        t, z, w = self.time_s, self.depth_m, self.heave_rate_m_s
+        acc = self.acceleration
+        h = 0.5 * dt_s
+        a1 = acc(t, w, thrust_n, disturbance_n)
+        w2 = w + h * a1
+        a2 = acc(t + h, w2, thrust_n, disturbance_n)
+        w3 = w + h * a2
+        a3 = acc(t + h, w3, thrust_n, disturbance_n)
+        w4 = w + dt_s * a3
+        a4 = acc(t + dt_s, w4, thrust_n, disturbance_n)
+        self.depth_m = z + dt_s / 6.0 * (w + 2.0 * w2 + 2.0 * w3 + w4)
+        self.heave_rate_m_s = w + dt_s / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        self.time_s = t + dt_s
+        # Acceleration at the end of the step under the same inputs (ground truth for logs).
+        self.heave_accel_m_s2 = acc(self.time_s, self.heave_rate_m_s, thrust_n, disturbance_n)
+
+    def truth(self) -> TrueState:
+        """Current ground truth."""
+        return TrueState(self.time_s, self.depth_m, self.heave_rate_m_s, self.heave_accel_m_s2)
