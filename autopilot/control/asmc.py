@@ -53,7 +53,7 @@ class AsmcParams:
     alpha_per_s: float = 0.8
     """alpha of eq. (17); eq. (15) requires lambda < alpha."""
     adaptation: AdaptationMode = AdaptationMode.PAPER
-    deadzone_m_s2: float = 0.05
+    deadzone_m_s2: float = 0.02
     """ROBUST: |e~| below this (m/s^2) does not adapt."""
     leakage_per_s: float = 0.01
     """ROBUST: sigma of the sigma-modification (1/s)."""
