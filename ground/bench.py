@@ -53,3 +53,36 @@ def run_core_bench(steps: int = 20_000) -> dict[str, Any]:
     result["physics_rate_hz"] = preset.sitl.plant.physics_rate_hz
     result["control_rate_hz"] = preset.autopilot.control_rate_hz
     return result
+
+
+def run_adaptation_soak(duration_s: float) -> dict[str, Any]:
+    """theta_1, theta_2 after ``duration_s`` of noisy ASMC flight, paper law vs robust law.
+
+    Scenario fig8 (2 cm noise, Kalman filter) with the disturbance on for the whole run.
+    """
+    import dataclasses
+    import math
+
+    from autopilot.control.asmc import AdaptationMode
+    from autopilot.trajectory import paper_trajectory
+    from ground.inprocess import run_inprocess
+    from ground.paper import scenario_configs
+    from sitl.disturbance import DisturbanceParams
+
+    preset = load_preset("paper")
+    scenario = next(s for s in SCENARIOS if s.name == "fig8")
+    sitl, ap = scenario_configs(preset, scenario)
+    sitl = dataclasses.replace(sitl, disturbance=DisturbanceParams(start_s=0.0, stop_s=math.inf))
+    result: dict[str, Any] = {"duration_s": duration_s}
+    for mode in AdaptationMode:
+        cfg = dataclasses.replace(ap, asmc=dataclasses.replace(ap.asmc, adaptation=mode))
+        t0 = time.perf_counter()
+        rec = run_inprocess(sitl, cfg, paper_trajectory(duration_s), duration_s)
+        n = rec.time_s.size
+        result[mode.value] = {
+            "theta_1_at_quarters": [round(float(rec.theta_1[max(0, n * q // 4 - 1)]), 4) for q in (1, 2, 3, 4)],
+            "theta_2_at_quarters": [round(float(rec.theta_2[max(0, n * q // 4 - 1)]), 4) for q in (1, 2, 3, 4)],
+            "rmse_m": round(float(np.sqrt(np.mean(np.square(rec.error_m)))), 4),
+            "wall_s": round(time.perf_counter() - t0, 1),
+        }
+    return result

@@ -51,6 +51,10 @@ def _bench(args: argparse.Namespace) -> int:
               "version", file=sys.stderr)
         return 2
     result = run_core_bench(args.steps)
+    if args.soak_s > 0:
+        from ground.bench import run_adaptation_soak
+
+        result["adaptation_soak"] = run_adaptation_soak(args.soak_s)
     if args.json:
         print(json.dumps(result))
     else:
@@ -73,6 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--fast", action="store_true", help="core only: step cost and in-process speed")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--steps", type=int, default=20_000, help="steps per step-cost sample")
+    b.add_argument("--soak-s", type=float, default=0.0,
+                   help="also fly S seconds of noisy ASMC, paper vs robust adaptation (3600 = 1 h)")
     b.set_defaults(func=_bench)
     return parser
 

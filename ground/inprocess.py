@@ -8,6 +8,7 @@ hold the thrust over [t_k, t_k+1).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -67,6 +68,7 @@ def run_inprocess(sitl: SitlConfig, autopilot: AutopilotConfig, trajectory: Dept
     if abs(ratio - round(ratio)) > 1e-9:
         raise ConfigError("physics_rate_hz must be a whole multiple of control_rate_hz")
     ticks_per_control = round(ratio)
+    chunk_ticks = math.gcd(ticks_per_control, sim.ticks_per_sample)
     n_steps = round(duration_s * autopilot.control_rate_hz) + 1
     names = [f.name for f in fields(RunRecord)]
     cols = {name: np.empty(n_steps) for name in names}
@@ -94,9 +96,13 @@ def run_inprocess(sitl: SitlConfig, autopilot: AutopilotConfig, trajectory: Dept
         for name, value in zip(names, row, strict=True):
             cols[name][j] = value
         if j + 1 < n_steps:
-            for _ in range(ticks_per_control):
-                sim.advance(command)
-                if sim.sample_due() and sim.tick % ticks_per_control != 0:
+            # Advance in chunks that end on every sensor tick in between control ticks.
+            done = 0
+            while done < ticks_per_control:
+                chunk = min(chunk_ticks, ticks_per_control - done)
+                sim.advance(command, chunk)
+                done += chunk
+                if done < ticks_per_control and sim.sample_due():
                     sample = sim.sense()
                     if sample is not None:
                         pending_pa = wire_hpa_to_pressure_pa(

@@ -89,22 +89,30 @@ class HeavePlant:
         return (thrust_n - drag_n - disturbance_n + (-p.net_buoyancy_n)) / p.mass_at(time_s)
 
     def step(self, thrust_n: float, disturbance_n: float, dt_s: float) -> None:
-        """Advance by ``dt_s`` seconds with classical fourth-order Runge-Kutta."""
+        """Advance by ``dt_s`` seconds with classical fourth-order Runge-Kutta.
+
+        Inlined for speed (the SITL runs it at 1 kHz): m(t) and c(t) are evaluated once at each
+        of the three distinct stage times t, t + dt/2 and t + dt.
+        """
+        p = self.params
         t, z, w = self.time_s, self.depth_m, self.heave_rate_m_s
-        acc = self.acceleration
         h = 0.5 * dt_s
-        a1 = acc(t, w, thrust_n, disturbance_n)
+        force = thrust_n - disturbance_n - p.net_buoyancy_n
+        m0, m1, m2 = p.mass_at(t), p.mass_at(t + h), p.mass_at(t + dt_s)
+        c0, c1, c2 = p.drag_at(t), p.drag_at(t + h), p.drag_at(t + dt_s)
+        a1 = (force - c0 * w * abs(w)) / m0
         w2 = w + h * a1
-        a2 = acc(t + h, w2, thrust_n, disturbance_n)
+        a2 = (force - c1 * w2 * abs(w2)) / m1
         w3 = w + h * a2
-        a3 = acc(t + h, w3, thrust_n, disturbance_n)
+        a3 = (force - c1 * w3 * abs(w3)) / m1
         w4 = w + dt_s * a3
-        a4 = acc(t + dt_s, w4, thrust_n, disturbance_n)
+        a4 = (force - c2 * w4 * abs(w4)) / m2
         self.depth_m = z + dt_s / 6.0 * (w + 2.0 * w2 + 2.0 * w3 + w4)
-        self.heave_rate_m_s = w + dt_s / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        w_new = w + dt_s / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        self.heave_rate_m_s = w_new
         self.time_s = t + dt_s
         # Acceleration at the end of the step under the same inputs (ground truth for logs).
-        self.heave_accel_m_s2 = acc(self.time_s, self.heave_rate_m_s, thrust_n, disturbance_n)
+        self.heave_accel_m_s2 = (force - c2 * w_new * abs(w_new)) / m2
 
     def truth(self) -> TrueState:
         """Current ground truth."""
