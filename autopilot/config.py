@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import enum
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -13,6 +14,31 @@ from autopilot.control.smc import SlidingModeController, SmcParams
 from autopilot.estimator import EstimatorParams
 from autopilot.trajectory import TrajectoryLimits
 from depthpilot.config import from_mapping, require
+
+
+class SensorFailsafeAction(enum.Enum):
+    """What the sensor failsafe does with the thruster."""
+
+    ZERO_THRUST = "zero_thrust"
+    SURFACE = "surface"
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class FailsafeParams:
+    """Failsafe thresholds and actions."""
+
+    sensor_timeout_s: float = 0.5
+    """Simulated seconds without a pressure sample before the sensor failsafe."""
+    sensor_action: SensorFailsafeAction = SensorFailsafeAction.ZERO_THRUST
+    surface_thrust_n: float = 10.0
+    """SURFACE action: open-loop upward thrust magnitude (N)."""
+    link_timeout_s: float = 0.5
+    """Wall-clock seconds without any simulator message before the link counts as lost."""
+
+    def __post_init__(self) -> None:
+        require(0.02 <= self.sensor_timeout_s <= 60, "sensor_timeout_s must be in [0.02, 60]")
+        require(0 <= self.surface_thrust_n <= 1000, "surface_thrust_n must be in [0, 1000]")
+        require(0.05 <= self.link_timeout_s <= 60, "link_timeout_s must be in [0.05, 60]")
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -27,6 +53,7 @@ class AutopilotConfig:
     pid: PidParams = field(default_factory=PidParams)
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
     trajectory: TrajectoryLimits = field(default_factory=TrajectoryLimits)
+    failsafe: FailsafeParams = field(default_factory=FailsafeParams)
     depth_limit_m: float = 100.0
     """Deepest allowed depth (m); deeper setpoints are refused, deeper estimates surface."""
 

@@ -8,6 +8,8 @@ float32 rounding the real link applies.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 PA_PER_HPA = 100.0
@@ -26,3 +28,59 @@ def wire_hpa_to_pressure_pa(pressure_hpa: float) -> float:
 def thrust_n_to_wire_control(thrust_n: float, max_thrust_n: float) -> float:
     """Heave thrust (N, + down) to the normalized float32 HIL_ACTUATOR_CONTROLS value in [-1, 1]."""
     return float(np.float32(max(-1.0, min(1.0, thrust_n / max_thrust_n))))
+
+
+# --- The SITL <-> autopilot link (docs/protocol.md) ----------------------------------------------
+# MAVLink 2, dialect "common", PX4's HIL message set. The autopilot binds the simulator port and
+# answers whoever sent the last HIL_SENSOR, so either side can restart without the other.
+
+MAVLINK_DIALECT = "common"
+SIM_PORT_DEFAULT = 14620
+"""UDP port of the simulator link on loopback (PX4 uses TCP 4560, ArduPilot 5760/14550)."""
+AUTOPILOT_SIM_URL_DEFAULT = f"udpin:127.0.0.1:{SIM_PORT_DEFAULT}"
+SITL_URL_DEFAULT = f"udpout:127.0.0.1:{SIM_PORT_DEFAULT}"
+
+VEHICLE_SYSID_DEFAULT = 1
+AUTOPILOT_COMPID = 1  # MAV_COMP_ID_AUTOPILOT1
+SITL_COMPID = 200
+"""The simulator is a component of the vehicle's system."""
+GROUND_SYSID = 255
+
+HEAVE_CHANNEL = 0
+"""HIL_ACTUATOR_CONTROLS.controls[0]: heave thrust, normalized to [-1, 1], +1 = full thrust down."""
+
+HIL_SENSOR_ABS_PRESSURE = 1 << 9  # HIL_SENSOR_UPDATED_ABS_PRESSURE
+HIL_SENSOR_TEMPERATURE = 1 << 12  # HIL_SENSOR_UPDATED_TEMPERATURE
+HIL_SENSOR_RESET = 1 << 31  # HIL_SENSOR_UPDATED_RESET: first message of a (re)started simulator
+HIL_ACTUATOR_LOCKSTEP = 1  # HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
+
+SIM_TRUTH_NAME = b"sim_truth"
+"""DEBUG_FLOAT_ARRAY the SITL sends next to HIL_STATE_QUATERNION, float32 ground truth:
+[depth_m, heave_rate_m_s, heave_accel_m_s2, thrust_applied_n, disturbance_n]. For logs only."""
+SIM_TRUTH_ARRAY_ID = 1
+
+M_TO_MM = 1000.0
+M_S_TO_CM_S = 100.0
+MG_PER_M_S2 = 1000.0 / 9.80665
+
+
+def depth_m_to_alt_mm(depth_m: float) -> int:
+    """HIL_STATE_QUATERNION.alt (mm, up) from depth (m, down), clamped to int32."""
+    return max(-(2**31), min(2**31 - 1, round(-depth_m * M_TO_MM)))
+
+
+def rate_m_s_to_vz_cm_s(rate_m_s: float) -> int:
+    """HIL_STATE_QUATERNION.vz (cm/s, NED down) from heave rate (m/s, down), clamped to int16."""
+    return max(-32768, min(32767, round(rate_m_s * M_S_TO_CM_S)))
+
+
+def accel_m_s2_to_mg(accel_m_s2: float) -> int:
+    """HIL_STATE_QUATERNION.zacc (mG) from acceleration (m/s^2), clamped to int16."""
+    return max(-32768, min(32767, round(accel_m_s2 * MG_PER_M_S2)))
+
+
+def wire_control_to_thrust_n(control: float, max_thrust_n: float) -> float:
+    """Normalized HIL_ACTUATOR_CONTROLS value to thrust (N); non-finite counts as 0."""
+    if not math.isfinite(control):
+        return 0.0
+    return max(-1.0, min(1.0, control)) * max_thrust_n

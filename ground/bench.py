@@ -64,7 +64,7 @@ def run_adaptation_soak(duration_s: float) -> dict[str, Any]:
     import math
 
     from autopilot.control.asmc import AdaptationMode
-    from autopilot.trajectory import paper_trajectory
+    from autopilot.supervisor import Mission
     from ground.inprocess import run_inprocess
     from ground.paper import scenario_configs
     from sitl.disturbance import DisturbanceParams
@@ -77,7 +77,7 @@ def run_adaptation_soak(duration_s: float) -> dict[str, Any]:
     for mode in AdaptationMode:
         cfg = dataclasses.replace(ap, asmc=dataclasses.replace(ap.asmc, adaptation=mode))
         t0 = time.perf_counter()
-        rec = run_inprocess(sitl, cfg, paper_trajectory(duration_s), duration_s)
+        rec = run_inprocess(sitl, cfg, Mission.paper(duration_s), duration_s)
         n = rec.time_s.size
         result[mode.value] = {
             "theta_1_at_quarters": [round(float(rec.theta_1[max(0, n * q // 4 - 1)]), 4) for q in (1, 2, 3, 4)],

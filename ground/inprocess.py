@@ -8,6 +8,7 @@ hold the thrust over [t_k, t_k+1).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, fields
 
@@ -15,8 +16,8 @@ import numpy as np
 
 from autopilot.config import AutopilotConfig
 from autopilot.control.base import ControllerKind
-from autopilot.core import DepthLoop
-from autopilot.trajectory import DepthTrajectory
+from autopilot.supervisor import Mission, Mode, boot
+from autopilot.types import ControlOutput, Reference, StateEstimate
 from depthpilot.config import ConfigError
 from depthpilot.wire import (
     pressure_pa_to_wire_hpa,
@@ -25,6 +26,11 @@ from depthpilot.wire import (
 )
 from sitl.config import SitlConfig
 from sitl.sim import VehicleSim
+
+_NAN = math.nan
+_NO_OUTPUT = ControlOutput(_NAN, _NAN, False, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN)
+_NO_ESTIMATE = StateEstimate(_NAN, _NAN, _NAN)
+_NO_REF = Reference(_NAN, _NAN, _NAN)
 
 
 @dataclass(frozen=True, slots=True)
@@ -59,11 +65,16 @@ class RunRecord:
         return self.depth_true_m - self.depth_ref_m
 
 
-def run_inprocess(sitl: SitlConfig, autopilot: AutopilotConfig, trajectory: DepthTrajectory,
+def run_inprocess(sitl: SitlConfig, autopilot: AutopilotConfig, mission: Mission,
                   duration_s: float, *, controller: ControllerKind | None = None) -> RunRecord:
-    """Fly ``trajectory`` for ``duration_s`` seconds and record every control step."""
+    """Arm, fly ``mission`` in AUTO from t = 0 for ``duration_s`` seconds; record every step.
+
+    The autopilot is the same :class:`~autopilot.supervisor.DepthAutopilot` the process runs.
+    """
+    if controller is not None:
+        autopilot = dataclasses.replace(autopilot, controller=controller)
     sim = VehicleSim(sitl)
-    loop = DepthLoop(autopilot, trajectory, controller)
+    loop = boot(autopilot, mission, arm=True, mode=Mode.AUTO)
     ratio = sitl.plant.physics_rate_hz / autopilot.control_rate_hz
     if abs(ratio - round(ratio)) > 1e-9:
         raise ConfigError("physics_rate_hz must be a whole multiple of control_rate_hz")
@@ -73,6 +84,7 @@ def run_inprocess(sitl: SitlConfig, autopilot: AutopilotConfig, trajectory: Dept
     names = [f.name for f in fields(RunRecord)]
     cols = {name: np.empty(n_steps) for name in names}
     max_thrust_n = sitl.thruster.max_thrust_n
+    full_thrust_n = autopilot.model.full_thrust_n
     est_params = autopilot.estimator
     pending_pa: float | None = None
     for j in range(n_steps):
@@ -87,8 +99,8 @@ def run_inprocess(sitl: SitlConfig, autopilot: AutopilotConfig, trajectory: Dept
         measured = (est_params.depth_from_pressure_m(pending_pa) if pending_pa is not None
                     else np.nan)
         pending_pa = None
-        command = thrust_n_to_wire_control(step.output.thrust_n, max_thrust_n)
-        out, est, ref = step.output, step.estimate, step.reference
+        command = thrust_n_to_wire_control(step.thrust_n, full_thrust_n)
+        out, est, ref = step.output or _NO_OUTPUT, step.estimate or _NO_ESTIMATE, step.reference or _NO_REF
         row = (sim.time_s, truth.depth_m, truth.heave_rate_m_s, truth.heave_accel_m_s2, measured,
                est.depth_m, est.heave_rate_m_s, est.heave_accel_m_s2, ref.depth_m, ref.rate_m_s,
                ref.accel_m_s2, command * max_thrust_n, out.s, out.s_dot, out.gain_1, out.gain_2,

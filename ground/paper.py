@@ -11,22 +11,21 @@ import dataclasses
 import math
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from autopilot.config import AutopilotConfig, autopilot_config_from_toml
 from autopilot.control.base import ControllerKind
 from autopilot.estimator import EstimatorKind
-from autopilot.trajectory import paper_trajectory
-from depthpilot.config import ConfigError, from_mapping, load_toml, require
+from autopilot.supervisor import Mission
+from depthpilot.config import ConfigError, from_mapping, require
+from depthpilot.presets import preset_document
 from ground.inprocess import RunRecord, run_inprocess
 from ground.metrics import rmse_after, time_to_converge_s, total_variation_per_s
 from sitl.config import SitlConfig, sitl_config_from_toml
 
 METRICS_COLUMNS = ("scenario", "controller", "z0_m", "noise", "thrust_t0_n", "peak_thrust_n",
                    "t_converge_s", "rmse_after20_m", "chattering_n_per_s", "peak_gain")
-PRESETS = ("paper", "tuned")
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -80,10 +79,7 @@ class Preset:
 
 def load_preset(name: str) -> Preset:
     """Load ``paper`` or ``tuned`` from the package's presets."""
-    if name not in PRESETS:
-        raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
-    with resources.as_file(resources.files("ground") / "presets" / f"{name}.toml") as path:
-        return preset_from_toml(name, load_toml(Path(path)))
+    return preset_from_toml(name, preset_document(name))
 
 
 def preset_from_toml(name: str, doc: Mapping[str, Any]) -> Preset:
@@ -113,7 +109,7 @@ def run_scenario(preset: Preset, scenario: Scenario) -> RunRecord:
     """Fly one scenario in process."""
     sitl, ap = scenario_configs(preset, scenario)
     duration = preset.scenarios.duration_s
-    return run_inprocess(sitl, ap, paper_trajectory(duration), duration)
+    return run_inprocess(sitl, ap, Mission.paper(duration), duration)
 
 
 def scenario_metrics(preset: Preset, scenario: Scenario, record: RunRecord) -> dict[str, Any]:

@@ -13,7 +13,8 @@ from autopilot.control.asmc import AdaptationMode, AdaptiveSlidingModeController
 from autopilot.control.base import ModelParams, sat
 from autopilot.control.pid import PidCascadeController, PidParams
 from autopilot.control.smc import SlidingModeController, SmcParams
-from autopilot.trajectory import paper_reference, paper_trajectory
+from autopilot.supervisor import Mission
+from autopilot.trajectory import paper_reference
 from autopilot.types import Reference, StateEstimate
 from ground.inprocess import run_inprocess
 from ground.paper import SCENARIOS, load_preset, scenario_configs
@@ -40,7 +41,7 @@ def test_smc_thrust_at_t0_through_the_sensor_path(name: str, expected_n: float) 
     preset = load_preset("paper")
     scenario = next(s for s in SCENARIOS if s.name == name)
     sitl, ap = scenario_configs(preset, scenario)
-    record = run_inprocess(sitl, ap, paper_trajectory(1.0), 0.05)
+    record = run_inprocess(sitl, ap, Mission.paper(1.0), 0.05)
     assert record.thrust_n[0] == pytest.approx(expected_n, abs=0.1)
 
 
@@ -75,7 +76,7 @@ def _noisy_asmc_run(mode: AdaptationMode, duration_s: float) -> np.ndarray:
         sitl, plant=dataclasses.replace(sitl.plant, physics_rate_hz=100.0),
         disturbance=DisturbanceParams(start_s=0.0, stop_s=math.inf))
     ap = dataclasses.replace(ap, asmc=dataclasses.replace(ap.asmc, adaptation=mode))
-    record = run_inprocess(sitl, ap, paper_trajectory(duration_s), duration_s)
+    record = run_inprocess(sitl, ap, Mission.paper(duration_s), duration_s)
     return np.vstack([record.theta_1, record.theta_2])
 
 

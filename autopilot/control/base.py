@@ -25,9 +25,13 @@ class ModelParams:
     mass_kg: float = 55.0
     drag_kg_m: float = 250.0
     thrust_limit_n: float = 100.0
-    """Saturation of the thrust command (N); at most the thruster's maximum."""
+    """Saturation of the thrust command (N); at most ``full_thrust_n``."""
+    full_thrust_n: float = 100.0
+    """Thrust at a normalized command of 1 (N): the thruster's full scale, for the wire."""
 
     def __post_init__(self) -> None:
+        require(self.full_thrust_n > 0, "full_thrust_n must be > 0")
+        require(self.thrust_limit_n <= self.full_thrust_n, "thrust_limit_n must be <= full_thrust_n")
         require(self.mass_kg > 0, "mass_kg must be > 0")
         require(self.drag_kg_m >= 0, "drag_kg_m must be >= 0")
         require(self.thrust_limit_n > 0, "thrust_limit_n must be > 0")

@@ -1,0 +1,179 @@
+"""The autopilot process: :class:`~autopilot.supervisor.DepthAutopilot` on a MAVLink link.
+
+It binds the simulator link, answers every ``HIL_SENSOR`` with ``HIL_ACTUATOR_CONTROLS`` stamped
+with the same ``time_usec`` (lockstep), runs a control step whenever a control period of
+simulated time has passed, and publishes telemetry (``--gcs``) scheduled on simulated time.
+The ground-truth ``HIL_STATE_QUATERNION`` from the simulator is forwarded to telemetry and never
+reaches the controller.
+
+Wall clock is read here only for HEARTBEAT (1 Hz) and the link watchdog: no simulator message
+for ``failsafe.link_timeout_s`` raises the sensor failsafe. A simulator restart (its time going
+backwards, or the RESET flag) resets the estimator; the mode logic survives it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from autopilot.config import AutopilotConfig
+from autopilot.supervisor import AutopilotStep, DepthAutopilot, Event, Failsafe, Mission, Mode, boot
+from autopilot.telemetry import TelemetryRates, TelemetryScheduler, base_mode, heartbeat
+from depthpilot.link import MavEndpoint, mavlink
+from depthpilot.wire import (
+    AUTOPILOT_COMPID,
+    HEAVE_CHANNEL,
+    HIL_ACTUATOR_LOCKSTEP,
+    HIL_SENSOR_ABS_PRESSURE,
+    HIL_SENSOR_RESET,
+    SIM_TRUTH_NAME,
+    thrust_n_to_wire_control,
+    wire_hpa_to_pressure_pa,
+)
+
+SPIN_S = 0.001
+"""Busy-poll window before sleeping on the simulator link (s): in fast lockstep the next
+HIL_SENSOR arrives within ~100 us; in real time this costs ~10 % of a core at 100 Hz."""
+
+
+@dataclass(kw_only=True)
+class AutopilotOptions:
+    """Process options (from the command line)."""
+
+    sim_url: str
+    gcs_url: str | None = None
+    sysid: int = 1
+    arm: bool = False
+    mode: Mode | None = None
+    mission: Mission | None = None
+    telemetry: TelemetryRates = field(default_factory=TelemetryRates)
+
+
+class AutopilotApp:
+    """One autopilot process; :meth:`run_once` handles whatever arrived within ``timeout_s``."""
+
+    def __init__(self, config: AutopilotConfig, options: AutopilotOptions) -> None:
+        self.config = config
+        self.options = options
+        self.core: DepthAutopilot = boot(config, options.mission, arm=options.arm, mode=options.mode)
+        self.sim = MavEndpoint(options.sim_url, sysid=options.sysid, compid=AUTOPILOT_COMPID)
+        self.gcs = (MavEndpoint(options.gcs_url, sysid=options.sysid, compid=AUTOPILOT_COMPID)
+                    if options.gcs_url else None)
+        out_mav = (self.gcs or self.sim).mav
+        self.telemetry = TelemetryScheduler(out_mav, options.telemetry, config.model.full_thrust_n)
+        self.period_usec = round(1e6 / config.control_rate_hz)
+        self.command = 0.0
+        self.last_step: AutopilotStep | None = None
+        self._next_control_usec: int | None = None
+        self._last_time_usec: int | None = None
+        self._pending_pressure_pa: float | None = None
+        self._pending_temperature_c = math.nan
+        self._last_sim_wall: float | None = None
+        self._link_lost = False
+        self._last_heartbeat = -math.inf
+        self.steps = 0
+        self.stop = False
+
+    # -- output ----------------------------------------------------------------------------------
+
+    def publish(self, msg: Any) -> None:
+        """Telemetry out (to the GCS endpoint when there is one)."""
+        if self.gcs is not None:
+            self.gcs.send(msg)
+
+    def _announce(self, events: list[Event]) -> None:
+        mav = (self.gcs or self.sim).mav
+        for event in events:
+            self.publish(mav.statustext_encode(event.severity, event.text.encode()[:50]))
+
+    def _heartbeat(self, now: float) -> None:
+        if now - self._last_heartbeat >= 1.0:
+            self._last_heartbeat = now
+            msg = heartbeat(self.sim.mav, self.core.mode, self.core.failsafe)
+            self.sim.send(msg)
+            if self.gcs is not None:
+                self.gcs.send(heartbeat(self.gcs.mav, self.core.mode, self.core.failsafe))
+
+    # -- simulator link --------------------------------------------------------------------------
+
+    def _on_hil_sensor(self, msg: Any) -> None:
+        t_usec = int(msg.time_usec)
+        if (msg.fields_updated & HIL_SENSOR_RESET and self._last_time_usec is not None) or (
+                self._last_time_usec is not None and t_usec < self._last_time_usec):
+            self.core.reset_time()
+            self.telemetry.reset()
+            self._next_control_usec = None
+        self._last_time_usec = t_usec
+        if msg.fields_updated & HIL_SENSOR_ABS_PRESSURE and math.isfinite(msg.abs_pressure):
+            self._pending_pressure_pa = wire_hpa_to_pressure_pa(msg.abs_pressure)
+            self._pending_temperature_c = float(msg.temperature)
+        if self._next_control_usec is None or t_usec >= self._next_control_usec:
+            self._next_control_usec = t_usec + self.period_usec
+            pressure = self._pending_pressure_pa
+            self._pending_pressure_pa = None
+            step = self.core.step(t_usec / 1e6, pressure)
+            self.steps += 1
+            self.last_step = step
+            self.command = thrust_n_to_wire_control(step.thrust_n, self.config.model.full_thrust_n)
+            self._announce(step.events)
+            if self.gcs is not None:
+                for out in self.telemetry.messages(t_usec, step, pressure, self._pending_temperature_c,
+                                                   self.sim.bad_frames):
+                    self.gcs.send(out)
+        controls = [0.0] * 16
+        controls[HEAVE_CHANNEL] = self.command
+        self.sim.send(self.sim.mav.hil_actuator_controls_encode(
+            t_usec, controls, base_mode(self.core.mode), HIL_ACTUATOR_LOCKSTEP))
+
+    def _on_sim_message(self, msg: Any) -> None:
+        mtype = msg.get_type()
+        if mtype == "HIL_SENSOR":
+            self._last_sim_wall = time.monotonic()
+            if self._link_lost:
+                self._link_lost = False
+            self._on_hil_sensor(msg)
+        elif mtype == "HIL_STATE_QUATERNION" or (
+                mtype == "DEBUG_FLOAT_ARRAY" and msg.name.encode() == SIM_TRUTH_NAME):
+            if self.gcs is not None:
+                self.gcs.send(msg)  # ground truth: forwarded for logs, never used for control
+        elif mtype == "STATUSTEXT" and self.gcs is not None:
+            self.gcs.send(msg)
+
+    # -- loop ------------------------------------------------------------------------------------
+
+    def run_once(self, timeout_s: float = 0.05) -> None:
+        now = time.monotonic()
+        self._heartbeat(now)
+        if (self._last_sim_wall is not None and not self._link_lost
+                and now - self._last_sim_wall > self.config.failsafe.link_timeout_s):
+            self._link_lost = True
+            self.core.link_lost()
+            self._announce(self.core.drain_events())
+        self.sim.wait(timeout_s, spin_s=SPIN_S)
+        for msg in self.sim.poll():
+            self._on_sim_message(msg)
+        if self.gcs is not None:
+            for msg in self.gcs.poll():
+                self.on_gcs_message(msg)
+
+    def on_gcs_message(self, msg: Any) -> None:
+        """Ground-station input; commands arrive with the ground station (issue 4)."""
+        del msg
+
+    def run(self) -> None:
+        while not self.stop:
+            self.run_once()
+
+    @property
+    def failsafe(self) -> Failsafe:
+        return self.core.failsafe
+
+    def close(self) -> None:
+        self.sim.close()
+        if self.gcs is not None:
+            self.gcs.close()
+
+
+__all__ = ["AutopilotApp", "AutopilotOptions", "mavlink"]

@@ -1,0 +1,84 @@
+"""``depthpilot-autopilot`` (also ``python -m autopilot``): the autopilot process."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from autopilot.app import AutopilotApp, AutopilotOptions
+from autopilot.config import AutopilotConfig, autopilot_config_from_toml
+from autopilot.control.base import ControllerKind
+from autopilot.estimator import EstimatorKind
+from autopilot.supervisor import Mission, Mode
+from depthpilot.config import ConfigError
+from depthpilot.link import LinkError
+from depthpilot.presets import PRESETS, config_document
+from depthpilot.process import fail, on_termination
+from depthpilot.wire import AUTOPILOT_SIM_URL_DEFAULT, VEHICLE_SYSID_DEFAULT
+
+PROG = "depthpilot-autopilot"
+MODES = {"depth_hold": Mode.DEPTH_HOLD, "auto": Mode.AUTO, "guided": Mode.GUIDED}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=PROG, description="Depth autopilot (ASMC / SMC / PID) over MAVLink.")
+    p.add_argument("--config", type=Path, help="TOML file; its [autopilot] table is used")
+    p.add_argument("--preset", choices=PRESETS, help="start from a shipped preset")
+    p.add_argument("--sim", default=AUTOPILOT_SIM_URL_DEFAULT,
+                   help=f"simulator link, mavutil string (default {AUTOPILOT_SIM_URL_DEFAULT})")
+    p.add_argument("--gcs", help="plain MAVLink ground-station endpoint, e.g. udpout:127.0.0.1:14550")
+    p.add_argument("--sysid", type=int, default=VEHICLE_SYSID_DEFAULT)
+    p.add_argument("--controller", choices=[k.value for k in ControllerKind])
+    p.add_argument("--estimator", choices=[k.value for k in EstimatorKind])
+    p.add_argument("--arm", action="store_true", help="arm at the first depth estimate")
+    p.add_argument("--mode", choices=sorted(MODES), help="mode to enter once armed")
+    p.add_argument("--mission", help="mission to load: 'paper' (the paper's trajectory)")
+    p.add_argument("--mission-duration", type=float, default=60.0,
+                   help="length of the 'paper' mission (s)")
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> AutopilotConfig:
+    config = autopilot_config_from_toml(config_document(args.preset, args.config))
+    if args.controller:
+        config = dataclasses.replace(config, controller=ControllerKind(args.controller))
+    if args.estimator:
+        config = dataclasses.replace(config, estimator=dataclasses.replace(
+            config.estimator, kind=EstimatorKind(args.estimator)))
+    return config
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    mission = None
+    if args.mission is not None:
+        if args.mission != "paper":
+            return fail(PROG, f"unknown mission {args.mission!r}: only 'paper' is built in", 2)
+        mission = Mission.paper(args.mission_duration)
+    mode = MODES[args.mode] if args.mode else None
+    if mode is Mode.AUTO and mission is None:
+        return fail(PROG, "--mode auto needs --mission", 2)
+    try:
+        config = config_from_args(args)
+        options = AutopilotOptions(sim_url=args.sim, gcs_url=args.gcs, sysid=args.sysid,
+                                   arm=args.arm, mode=mode, mission=mission)
+        app = AutopilotApp(config, options)
+    except (ConfigError, LinkError) as exc:
+        return fail(PROG, str(exc))
+
+    def stop() -> None:
+        app.stop = True
+
+    on_termination(stop)
+    try:
+        app.run()
+    finally:
+        app.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,324 @@
+"""The autopilot's I/O-free brain: modes, missions, failsafes around estimator and controller.
+
+:class:`DepthAutopilot` is stepped once per control period with the simulated time and the
+pressure sample (Pa) if one arrived; it never reads a clock. Commands (arm, mode, guided depth)
+are validated when they arrive, raising :class:`CommandRefusedError` with nothing changed, and take
+effect at the next step, after the estimator update and before the controller, so a command
+given at time t acts on the thrust computed at the first step >= t.
+
+Modes (:class:`Mode`): DISARMED (zero thrust), DEPTH_HOLD (hold the depth at entry), AUTO (fly
+the mission), GUIDED (go to an external depth setpoint). The vehicle starts DISARMED.
+
+Failsafes (:class:`Failsafe`), each announced once as an event (STATUSTEXT on the wire):
+
+* SENSOR: no pressure sample for longer than ``sensor_timeout_s`` of simulated time, or the
+  process layer reports the simulator link silent (:meth:`link_lost`). Action
+  ``sensor_action``: ZERO_THRUST, or SURFACE (open loop: constant ``surface_thrust_n`` upward,
+  since without depth there is nothing to close the loop on). When samples return, the vehicle
+  (if armed) switches to DEPTH_HOLD at the estimated depth.
+* DEPTH_LIMIT: estimated depth beyond ``depth_limit_m``: closed-loop ascent to the surface (0 m),
+  held until the operator picks a mode again.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from autopilot.config import AutopilotConfig, make_controller
+from autopilot.config import SensorFailsafeAction as FailsafeAction
+from autopilot.estimator import make_estimator
+from autopilot.trajectory import DepthTrajectory, TrajectoryError, Waypoint, paper_trajectory
+from autopilot.types import ControlOutput, Reference, StateEstimate
+from depthpilot.config import require
+
+
+class Mode(enum.Enum):
+    """Flight modes; the values are the MAVLink custom_mode numbers (docs/protocol.md)."""
+
+    DISARMED = 0
+    DEPTH_HOLD = 1
+    AUTO = 2
+    GUIDED = 3
+
+
+class Failsafe(enum.Flag):
+    """Active failsafes."""
+
+    NONE = 0
+    SENSOR = enum.auto()
+    DEPTH_LIMIT = enum.auto()
+
+
+class Refusal(enum.Enum):
+    """Why a command was refused (maps to MAV_RESULT on the wire)."""
+
+    DENIED = "denied"
+    TEMPORARILY_REJECTED = "temporarily_rejected"
+    INVALID = "invalid"
+
+
+class CommandRefusedError(Exception):
+    """A command was not accepted; the autopilot state is unchanged."""
+
+    def __init__(self, reason: Refusal, message: str) -> None:
+        super().__init__(message)
+        self.reason = reason
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class Mission:
+    """A depth mission: waypoints flown from ``start_depth_m`` (None: the depth at start)."""
+
+    waypoints: tuple[Waypoint, ...]
+    start_depth_m: float | None = None
+
+    @classmethod
+    def paper(cls, duration_s: float = 60.0) -> Mission:
+        """The paper's trajectory z_d = 0.5 (1 - cos(0.1 pi t)), starting at z_d = 0."""
+        return cls(waypoints=paper_trajectory(duration_s).waypoints, start_depth_m=0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    """Something to announce: MAV_SEVERITY number and text (<= 50 characters)."""
+
+    severity: int
+    text: str
+
+
+SEVERITY_CRITICAL, SEVERITY_WARNING, SEVERITY_NOTICE, SEVERITY_INFO = 2, 4, 5, 6
+
+
+@dataclass(frozen=True, slots=True)
+class AutopilotStep:
+    """What one control step produced (estimate/reference/output None while not flying)."""
+
+    time_s: float
+    thrust_n: float
+    mode: Mode
+    failsafe: Failsafe
+    estimate: StateEstimate | None
+    reference: Reference | None
+    output: ControlOutput | None
+    events: list[Event] = field(default_factory=list)
+
+
+class DepthAutopilot:
+    """Estimator + mode logic + trajectory + controller; see the module docstring."""
+
+    def __init__(self, config: AutopilotConfig, mission: Mission | None = None) -> None:
+        require(config.failsafe.sensor_timeout_s > 0, "sensor_timeout_s must be > 0")
+        self.config = config
+        self.mission = mission
+        self.mode = Mode.DISARMED
+        self.failsafe = Failsafe.NONE
+        self._estimator = make_estimator(config.estimator)
+        self._controller = make_controller(config)
+        self._trajectory: DepthTrajectory | None = None
+        self._pending: list[tuple[str, object]] = []
+        self._events: list[Event] = []
+        self._last_time_s: float | None = None
+        self._last_sample_s: float | None = None
+        self._link_lost = False
+        self.estimate: StateEstimate | None = None
+        self.mission_started_s: float | None = None
+
+    # -- commands (validated now, applied at the next step) ---------------------------------
+
+    @property
+    def armed(self) -> bool:
+        return self.mode is not Mode.DISARMED
+
+    def _check_depth(self, depth_m: float) -> None:
+        if not math.isfinite(depth_m):
+            raise CommandRefusedError(Refusal.INVALID, "depth must be finite")
+        if depth_m > self.config.depth_limit_m:
+            raise CommandRefusedError(Refusal.DENIED,
+                                 f"depth {depth_m:.2f} m beyond the limit {self.config.depth_limit_m:.2f} m")
+
+    def arm(self, *, wait_for_sensor: bool = False) -> None:
+        """Arm into DEPTH_HOLD. Refused without a depth estimate unless ``wait_for_sensor``."""
+        if not wait_for_sensor and not self._estimator.initialized:
+            raise CommandRefusedError(Refusal.TEMPORARILY_REJECTED, "no depth estimate yet")
+        if Failsafe.SENSOR in self.failsafe:
+            raise CommandRefusedError(Refusal.TEMPORARILY_REJECTED, "sensor failsafe active")
+        self._pending.append(("arm", None))
+
+    def disarm(self) -> None:
+        """Disarm: zero thrust at once (at the next step)."""
+        self._pending.append(("disarm", None))
+
+    def set_mode(self, mode: Mode) -> None:
+        """Switch mode; AUTO needs a mission, any flying mode needs the vehicle armed."""
+        if mode is Mode.DISARMED:
+            self.disarm()
+            return
+        pending_arm = any(kind == "arm" for kind, _ in self._pending)
+        if not self.armed and not pending_arm:
+            raise CommandRefusedError(Refusal.DENIED, "arm first")
+        if mode is Mode.AUTO:
+            self._check_mission(self.mission)
+        self._pending.append(("mode", mode))
+
+    def set_guided_depth(self, depth_m: float) -> None:
+        """GUIDED setpoint (m, + down); switches to GUIDED. Refused beyond the depth limit."""
+        self._check_depth(depth_m)
+        if not self.armed and not any(kind == "arm" for kind, _ in self._pending):
+            raise CommandRefusedError(Refusal.DENIED, "arm first")
+        self._pending.append(("guided", depth_m))
+
+    def _check_mission(self, mission: Mission | None) -> None:
+        if mission is None or not mission.waypoints:
+            raise CommandRefusedError(Refusal.DENIED, "no mission")
+        for i, wp in enumerate(mission.waypoints):
+            try:
+                self._check_depth(wp.depth_m)
+            except CommandRefusedError as exc:
+                raise CommandRefusedError(exc.reason, f"item {i}: {exc}") from None
+
+    def set_mission(self, mission: Mission) -> None:
+        """Replace the mission (refused, old one kept, if any item is invalid)."""
+        self._check_mission(mission)
+        self.mission = mission
+
+    def link_lost(self) -> None:
+        """The process layer saw the simulator link silent (wall-clock timeout)."""
+        self._link_lost = True
+        self._raise_sensor_failsafe("simulator link lost")
+
+    def drain_events(self) -> list[Event]:
+        """Events raised outside :meth:`step` (e.g. by :meth:`link_lost`), once each."""
+        events, self._events = self._events, []
+        return events
+
+    def reset_time(self) -> None:
+        """The simulator restarted (its time went backwards): start estimation afresh."""
+        self._estimator = make_estimator(self.config.estimator)
+        self._last_time_s = None
+        self._last_sample_s = None
+        self.estimate = None
+        self._events.append(Event(SEVERITY_WARNING, "simulator restarted: estimator reset"))
+
+    # -- the step -----------------------------------------------------------------------------
+
+    def _raise_sensor_failsafe(self, why: str) -> None:
+        if Failsafe.SENSOR not in self.failsafe:
+            self.failsafe |= Failsafe.SENSOR
+            action = self.config.failsafe.sensor_action.value
+            self._events.append(Event(SEVERITY_CRITICAL, f"failsafe: {why}: {action}"))
+
+    def _hold_here(self, time_s: float) -> None:
+        depth = self.estimate.depth_m if self.estimate is not None else 0.0
+        self._trajectory = DepthTrajectory(depth, [], self.config.trajectory, start_s=time_s)
+
+    def _go_to(self, time_s: float, depth_m: float) -> None:
+        start = self.estimate.depth_m if self.estimate is not None else depth_m
+        self._trajectory = DepthTrajectory(start, [Waypoint(depth_m=depth_m)], self.config.trajectory,
+                                           start_s=time_s)
+
+    def _apply(self, kind: str, value: object, time_s: float) -> None:
+        if kind == "arm":
+            if not self.armed:
+                self._controller.reset()
+                self.mode = Mode.DEPTH_HOLD
+                self._hold_here(time_s)
+                self._events.append(Event(SEVERITY_INFO, "armed: depth hold"))
+        elif kind == "disarm":
+            if self.armed:
+                self.mode = Mode.DISARMED
+                self._trajectory = None
+                self._events.append(Event(SEVERITY_INFO, "disarmed"))
+        elif kind == "mode" and self.armed:
+            assert isinstance(value, Mode)
+            self.failsafe &= ~Failsafe.DEPTH_LIMIT
+            self.mode = value
+            if value is Mode.AUTO and self.mission is not None:
+                m = self.mission
+                start = m.start_depth_m if m.start_depth_m is not None else (
+                    self.estimate.depth_m if self.estimate else 0.0)
+                try:
+                    self._trajectory = DepthTrajectory(start, m.waypoints, self.config.trajectory,
+                                                       start_s=time_s)
+                except TrajectoryError as exc:
+                    self.mode = Mode.DEPTH_HOLD
+                    self._hold_here(time_s)
+                    self._events.append(Event(SEVERITY_WARNING, f"mission refused: {exc}"[:50]))
+                    return
+                self.mission_started_s = time_s
+                self._events.append(Event(SEVERITY_INFO, "mission started"))
+            elif value is Mode.DEPTH_HOLD or value is Mode.GUIDED:
+                self._hold_here(time_s)
+        elif kind == "guided" and self.armed:
+            assert isinstance(value, float)
+            self.failsafe &= ~Failsafe.DEPTH_LIMIT
+            self.mode = Mode.GUIDED
+            self._go_to(time_s, value)
+
+    def step(self, time_s: float, pressure_pa: float | None) -> AutopilotStep:
+        """One control period at simulated ``time_s`` (s) with the new sample (Pa) if any."""
+        fs = self.config.failsafe
+        dt_s = 0.0 if self._last_time_s is None else max(0.0, time_s - self._last_time_s)
+        self._last_time_s = time_s
+        if pressure_pa is not None and math.isfinite(pressure_pa):
+            self._last_sample_s = time_s
+        else:
+            pressure_pa = None
+        self.estimate = (self._estimator.update(dt_s, pressure_pa)
+                         if self._estimator.initialized or pressure_pa is not None else None)
+        # Sensor health.
+        stale = (self._last_sample_s is None and time_s > fs.sensor_timeout_s) or (
+            self._last_sample_s is not None and time_s - self._last_sample_s > fs.sensor_timeout_s)
+        if stale:
+            self._raise_sensor_failsafe("depth sensor stale")
+        elif pressure_pa is not None and Failsafe.SENSOR in self.failsafe:
+            self.failsafe &= ~Failsafe.SENSOR
+            self._link_lost = False
+            self._events.append(Event(SEVERITY_NOTICE, "depth sensor back"))
+            if self.armed:
+                self.mode = Mode.DEPTH_HOLD
+                self._hold_here(time_s)
+                self._events.append(Event(SEVERITY_NOTICE, "resuming in depth hold"))
+        while self._pending:
+            kind, value = self._pending[0]
+            if kind == "arm" and self.estimate is None:
+                break  # boot-time arming waits for the first depth estimate
+            self._pending.pop(0)
+            self._apply(kind, value, time_s)
+        # Depth limit.
+        if (self.armed and self.estimate is not None and Failsafe.DEPTH_LIMIT not in self.failsafe
+                and self.estimate.depth_m > self.config.depth_limit_m):
+            self.failsafe |= Failsafe.DEPTH_LIMIT
+            self._go_to(time_s, 0.0)
+            self._events.append(Event(SEVERITY_CRITICAL, "failsafe: depth limit: surfacing"))
+        events, self._events = self._events, []
+        thrust_n, reference, output = 0.0, None, None
+        if not self.armed:
+            pass
+        elif Failsafe.SENSOR in self.failsafe:
+            if fs.sensor_action is FailsafeAction.SURFACE:
+                thrust_n = -abs(fs.surface_thrust_n)
+        elif self.estimate is not None and self._trajectory is not None:
+            reference = self._trajectory.sample(time_s)
+            output = self._controller.update(self.estimate, reference, dt_s)
+            thrust_n = output.thrust_n
+        return AutopilotStep(time_s, thrust_n, self.mode, self.failsafe, self.estimate, reference,
+                             output, events)
+
+
+def boot(config: AutopilotConfig, mission: Mission | None, *, arm: bool,
+         mode: Mode | None) -> DepthAutopilot:
+    """An autopilot that arms and enters ``mode`` at its first step with a depth estimate."""
+    ap = DepthAutopilot(config, mission)
+    if arm:
+        ap.arm(wait_for_sensor=True)
+        if mode is not None and mode is not Mode.DEPTH_HOLD:
+            ap.set_mode(mode)
+    return ap
+
+
+def waypoints_from_depths(depths: Sequence[tuple[float, float]]) -> tuple[Waypoint, ...]:
+    """Waypoints from (depth_m, hold_s) pairs."""
+    return tuple(Waypoint(depth_m=d, hold_s=h) for d, h in depths)

@@ -1,0 +1,134 @@
+"""Telemetry: which MAVLink messages the autopilot publishes, when, and with what.
+
+Streams are scheduled on simulated time (so lockstep runs give identical telemetry); HEARTBEAT
+alone runs on the wall clock (1 Hz), as ground stations expect. Message choices and the
+DEBUG_FLOAT_ARRAY layout are documented in docs/protocol.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from autopilot.supervisor import AutopilotStep, Failsafe, Mode
+from depthpilot.config import require
+from depthpilot.link import mavlink
+
+CTRL_ARRAY_NAME = b"ctrl"
+CTRL_ARRAY_ID = 2
+CTRL_FIELDS = ("thrust_n", "s", "s_dot", "k1", "k2", "theta1", "theta2", "depth_est_m",
+               "rate_est_m_s", "accel_est_m_s2", "depth_ref_m", "rate_ref_m_s", "accel_ref_m_s2",
+               "mode", "failsafe")
+"""DEBUG_FLOAT_ARRAY 'ctrl' data[0..14] (float32); NaN where not flying."""
+
+# POSITION_TARGET_LOCAL_NED type_mask: only z, vz, afz are meaningful.
+_TARGET_MASK = (mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
+                | mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
+                | mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE
+                | mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+                | mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class TelemetryRates:
+    """Stream rates (Hz, simulated time); 0 disables a stream."""
+
+    fast_hz: float = 50.0
+    """LOCAL_POSITION_NED, SCALED_PRESSURE, POSITION_TARGET_LOCAL_NED, ACTUATOR_OUTPUT_STATUS,
+    DEBUG_FLOAT_ARRAY 'ctrl'."""
+    sys_status_hz: float = 1.0
+
+    def __post_init__(self) -> None:
+        require(0 <= self.fast_hz <= 1000, "fast_hz must be in [0, 1000]")
+        require(0 <= self.sys_status_hz <= 100, "sys_status_hz must be in [0, 100]")
+
+
+def base_mode(mode: Mode) -> int:
+    """HEARTBEAT base_mode flags for ``mode``."""
+    flags = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    if mode is not Mode.DISARMED:
+        flags |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+    if mode is Mode.AUTO:
+        flags |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED
+    if mode is Mode.GUIDED:
+        flags |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+    return flags
+
+
+def heartbeat(mav: mavlink.MAVLink, mode: Mode, failsafe: Failsafe) -> Any:
+    status = (mavlink.MAV_STATE_CRITICAL if failsafe else
+              mavlink.MAV_STATE_ACTIVE if mode is not Mode.DISARMED else mavlink.MAV_STATE_STANDBY)
+    return mav.heartbeat_encode(mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_GENERIC,
+                                base_mode(mode), mode.value, status)
+
+
+_SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+            | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
+
+
+def sys_status(mav: mavlink.MAVLink, mode: Mode, failsafe: Failsafe, errors_comm: int) -> Any:
+    """SYS_STATUS: pressure sensor health cleared by the sensor failsafe, depth control health
+    cleared by the depth-limit failsafe."""
+    enabled = mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    if mode is not Mode.DISARMED:
+        enabled |= (mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+                    | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
+    health = _SENSORS
+    if Failsafe.SENSOR in failsafe:
+        health &= ~mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    if Failsafe.DEPTH_LIMIT in failsafe:
+        health &= ~mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    return mav.sys_status_encode(_SENSORS, enabled, health, 0, 0, -1, -1, 0, min(errors_comm, 65535),
+                                 0, 0, 0, 0)
+
+
+class TelemetryScheduler:
+    """Decides which streams are due at simulated ``time_usec`` and builds their messages."""
+
+    def __init__(self, mav: mavlink.MAVLink, rates: TelemetryRates, full_thrust_n: float) -> None:
+        self.mav = mav
+        self.rates = rates
+        self.full_thrust_n = full_thrust_n
+        self._next_fast_usec = 0
+        self._next_status_usec = 0
+
+    def reset(self) -> None:
+        """Simulated time restarted."""
+        self._next_fast_usec = 0
+        self._next_status_usec = 0
+
+    def messages(self, time_usec: int, step: AutopilotStep, pressure_pa: float | None,
+                 temperature_c: float, errors_comm: int) -> list[Any]:
+        mav, out = self.mav, []
+        ms = time_usec // 1000
+        if self.rates.sys_status_hz > 0 and time_usec >= self._next_status_usec:
+            self._next_status_usec = time_usec + round(1e6 / self.rates.sys_status_hz)
+            out.append(sys_status(mav, step.mode, step.failsafe, errors_comm))
+        if self.rates.fast_hz > 0 and time_usec >= self._next_fast_usec:
+            self._next_fast_usec = time_usec + round(1e6 / self.rates.fast_hz)
+            est, ref, ctl = step.estimate, step.reference, step.output
+            nan = math.nan
+            if est is not None:
+                out.append(mav.local_position_ned_encode(ms, 0.0, 0.0, est.depth_m, 0.0, 0.0,
+                                                         est.heave_rate_m_s))
+            if pressure_pa is not None:
+                out.append(mav.scaled_pressure_encode(ms, pressure_pa / 100.0, 0.0,
+                                                      round(temperature_c * 100)))
+            if ref is not None:
+                out.append(mav.position_target_local_ned_encode(
+                    ms, mavlink.MAV_FRAME_LOCAL_NED, _TARGET_MASK, 0.0, 0.0, ref.depth_m, 0.0, 0.0,
+                    ref.rate_m_s, 0.0, 0.0, ref.accel_m_s2, 0.0, 0.0))
+            actuators = [step.thrust_n / self.full_thrust_n] + [0.0] * 31
+            out.append(mav.actuator_output_status_encode(time_usec, 1, actuators))
+            data = [step.thrust_n,
+                    ctl.s if ctl else nan, ctl.s_dot if ctl else nan,
+                    ctl.gain_1 if ctl else nan, ctl.gain_2 if ctl else nan,
+                    ctl.theta_1 if ctl else nan, ctl.theta_2 if ctl else nan,
+                    est.depth_m if est else nan, est.heave_rate_m_s if est else nan,
+                    est.heave_accel_m_s2 if est else nan,
+                    ref.depth_m if ref else nan, ref.rate_m_s if ref else nan,
+                    ref.accel_m_s2 if ref else nan, float(step.mode.value), float(step.failsafe.value)]
+            out.append(mav.debug_float_array_encode(time_usec, CTRL_ARRAY_NAME, CTRL_ARRAY_ID,
+                                                    data + [0.0] * (58 - len(data))))
+        return out

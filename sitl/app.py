@@ -1,0 +1,257 @@
+"""The SITL process: steps :class:`~sitl.sim.VehicleSim` against an autopilot over MAVLink.
+
+Lockstep, as PX4 does it: at each sensor period the simulator sends ``HIL_SENSOR`` stamped with
+simulated ``time_usec``, waits for the ``HIL_ACTUATOR_CONTROLS`` that echoes that time, applies
+its heave channel, and only then advances physics by one sensor period. Simulated time comes
+from the tick counter, never from the wall clock, so a seeded run is bit-identical however
+loaded the machine is. ``speed`` paces the loop (1 = wall clock, 0 = as fast as possible).
+
+If the autopilot stays silent for ``actuator_timeout_s`` (wall), the simulator applies zero
+thrust and keeps running in real time, still sending ``HIL_SENSOR``; the first answer that echoes
+the latest ``time_usec`` puts it back into lockstep (docs/protocol.md, "Recovery").
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from depthpilot.link import MavEndpoint, mavlink
+from depthpilot.wire import (
+    HEAVE_CHANNEL,
+    HIL_SENSOR_ABS_PRESSURE,
+    HIL_SENSOR_RESET,
+    HIL_SENSOR_TEMPERATURE,
+    SIM_TRUTH_ARRAY_ID,
+    SIM_TRUTH_NAME,
+    SITL_COMPID,
+    accel_m_s2_to_mg,
+    depth_m_to_alt_mm,
+    pressure_pa_to_wire_hpa,
+    rate_m_s_to_vz_cm_s,
+    wire_control_to_thrust_n,
+)
+from sitl.config import SitlConfig
+from sitl.sim import VehicleSim
+
+PA_PER_HPA = 100.0
+SPIN_S = 0.002
+"""Busy-poll window while waiting for the lockstep answer (s)."""
+
+
+@dataclass(kw_only=True)
+class SitlOptions:
+    """Process options (from the command line)."""
+
+    link_url: str
+    speed: float = 1.0
+    duration_s: float = math.inf
+    actuator_timeout_s: float = 1.0
+    truth_rate_hz: float = 50.0
+    monitor_url: str | None = None
+    stats_path: Path | None = None
+    sysid: int = 1
+    wait_for_autopilot: bool = True
+
+
+@dataclass
+class SitlStats:
+    """What the run measured (written as JSON with ``--stats``)."""
+
+    latencies_ns: list[int] = field(default_factory=list)
+    jitter_ns: list[int] = field(default_factory=list)
+    exchanges: int = 0
+    timeouts: int = 0
+    sim_s: float = 0.0
+    wall_s: float = 0.0
+
+    def summary(self, sim: VehicleSim) -> dict[str, Any]:
+        lat = np.array(self.latencies_ns, dtype=float) / 1000.0
+        jit = np.array(self.jitter_ns, dtype=float) / 1000.0
+        return {
+            "sim_s": self.sim_s,
+            "wall_s": self.wall_s,
+            "rtf": self.sim_s / self.wall_s if self.wall_s > 0 else math.nan,
+            "exchanges": self.exchanges,
+            "actuator_timeouts": self.timeouts,
+            "step_latency_us_p50": float(np.percentile(lat, 50)) if lat.size else math.nan,
+            "step_latency_us_p99": float(np.percentile(lat, 99)) if lat.size else math.nan,
+            "jitter_us_p50": float(np.percentile(jit, 50)) if jit.size else math.nan,
+            "jitter_us_p99": float(np.percentile(jit, 99)) if jit.size else math.nan,
+            "physics_rate_hz": sim.physics_rate_hz,
+            "sensor_rate_hz": sim.config.sensor.rate_hz,
+            "final_depth_m": sim.plant.depth_m,
+        }
+
+
+class SitlApp:
+    """One simulator process. :meth:`run` returns when ``duration_s`` of simulated time passed."""
+
+    def __init__(self, config: SitlConfig, options: SitlOptions) -> None:
+        self.config = config
+        self.options = options
+        self.sim = VehicleSim(config)
+        self.link = MavEndpoint(options.link_url, sysid=options.sysid, compid=SITL_COMPID)
+        self.monitor = (MavEndpoint(options.monitor_url, sysid=options.sysid, compid=SITL_COMPID)
+                        if options.monitor_url else None)
+        self.stats = SitlStats()
+        self.command = 0.0
+        self.autopilot_alive = False
+        self._ever_answered = False
+        self._first = True
+        self._last_heartbeat_wall = -math.inf
+        self._last_sensor_msg: Any = None
+        self._truth_every = max(1, round(config.sensor.rate_hz / options.truth_rate_hz))
+        self.stop = False
+
+    # -- messages ------------------------------------------------------------------------------
+
+    def _send_all(self, msg: Any) -> None:
+        self.link.send(msg)
+        if self.monitor is not None:
+            self.monitor.send(msg)
+
+    def _statustext(self, severity: int, text: str) -> None:
+        self._send_all(self.link.mav.statustext_encode(severity, text.encode()[:50]))
+
+    def _heartbeat(self, now: float) -> None:
+        if now - self._last_heartbeat_wall >= 1.0:
+            self._last_heartbeat_wall = now
+            self._send_all(self.link.mav.heartbeat_encode(
+                mavlink.MAV_TYPE_GENERIC, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                mavlink.MAV_STATE_ACTIVE))
+
+    def _send_sensor(self) -> int:
+        sim = self.sim
+        t_usec = sim.time_usec
+        sample = sim.sense()
+        fields = HIL_SENSOR_TEMPERATURE
+        pressure_hpa = math.nan
+        temperature = self.config.sensor.temperature_c
+        if sample is not None:
+            fields |= HIL_SENSOR_ABS_PRESSURE
+            pressure_hpa = pressure_pa_to_wire_hpa(sample.pressure_pa)
+            temperature = sample.temperature_c
+        if self._first:
+            fields |= HIL_SENSOR_RESET
+        msg = self.link.mav.hil_sensor_encode(
+            t_usec, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, pressure_hpa, 0.0, 0.0,
+            temperature, fields, 0)
+        self.link.send(msg)
+        self._last_sensor_msg = msg
+        return t_usec
+
+    def _send_truth(self, t_usec: int) -> None:
+        truth = self.sim.truth()
+        mav = self.link.mav
+        self._send_all(mav.hil_state_quaternion_encode(
+            t_usec, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0, 0, depth_m_to_alt_mm(truth.depth_m),
+            0, 0, rate_m_s_to_vz_cm_s(truth.heave_rate_m_s), 0, 0, 0, 0,
+            accel_m_s2_to_mg(truth.heave_accel_m_s2)))
+        data = [truth.depth_m, truth.heave_rate_m_s, truth.heave_accel_m_s2,
+                self.sim.thruster.thrust_n, self.sim.last_disturbance_n] + [0.0] * 53
+        self._send_all(mav.debug_float_array_encode(t_usec, SIM_TRUTH_NAME, SIM_TRUTH_ARRAY_ID, data))
+
+    def _take_answer(self, msg: Any, t_usec: int) -> bool:
+        if msg.get_type() != "HIL_ACTUATOR_CONTROLS":
+            return False
+        if msg.time_usec != t_usec:
+            return False  # an answer to an older request (e.g. from before a restart)
+        self.command = wire_control_to_thrust_n(msg.controls[HEAVE_CHANNEL], 1.0)
+        return True
+
+    def _await_answer(self, t_usec: int, sent_ns: int) -> bool:
+        """Lockstep wait for the answer to ``t_usec``; False on timeout."""
+        deadline = time.perf_counter() + self.options.actuator_timeout_s
+        while True:
+            for msg in self.link.poll():
+                if self._take_answer(msg, t_usec):
+                    self.stats.latencies_ns.append(time.perf_counter_ns() - sent_ns)
+                    return True
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0.0:
+                return False
+            self.link.wait(remaining, spin_s=SPIN_S)
+
+    # -- main loop -----------------------------------------------------------------------------
+
+    def _wait_for_first_answer(self) -> None:
+        """Send the t = 0 sensor message, and repeat the same bytes, until an autopilot answers."""
+        t_usec = self._send_sensor()
+        last = self._last_sensor_msg
+        while not self.stop:
+            if self._await_answer_window(t_usec, 0.2):
+                return
+            self._heartbeat(time.monotonic())
+            self.link.send(last)
+
+    def _await_answer_window(self, t_usec: int, window_s: float) -> bool:
+        deadline = time.perf_counter() + window_s
+        while time.perf_counter() < deadline:
+            self.link.wait(deadline - time.perf_counter())
+            for msg in self.link.poll():
+                if self._take_answer(msg, t_usec):
+                    return True
+        return False
+
+    def run(self) -> dict[str, Any]:
+        """Simulate until ``duration_s``; return the stats summary."""
+        opts, sim = self.options, self.sim
+        if opts.wait_for_autopilot:
+            self._wait_for_first_answer()
+            self._send_truth(sim.time_usec)
+            self.autopilot_alive = self._ever_answered = True
+            self._first = False
+            sim.advance(self.command, sim.ticks_per_sample)
+        wall0 = time.perf_counter()
+        sim_t0 = sim.time_s
+        while not self.stop and sim.time_s < opts.duration_s - 1e-12:
+            now = time.perf_counter()
+            self._heartbeat(time.monotonic())
+            if opts.speed > 0.0 or not self.autopilot_alive:
+                speed = opts.speed if opts.speed > 0.0 else 1.0
+                due = wall0 + (sim.time_s - sim_t0) / speed
+                if due > now:
+                    time.sleep(due - now)
+                if opts.speed > 0.0:
+                    self.stats.jitter_ns.append(int((time.perf_counter() - due) * 1e9))
+            sent_ns = time.perf_counter_ns()
+            t_usec = self._send_sensor()
+            self._first = False
+            if (sim.tick // sim.ticks_per_sample) % self._truth_every == 0:
+                self._send_truth(t_usec)
+            if self.autopilot_alive:
+                if self._await_answer(t_usec, sent_ns):
+                    self.stats.exchanges += 1
+                else:
+                    self.stats.timeouts += 1
+                    self.autopilot_alive = False
+                    self.command = 0.0
+                    self._statustext(mavlink.MAV_SEVERITY_CRITICAL, "autopilot silent: zero thrust")
+                    # Free-running from here: re-anchor the real-time pacing.
+                    wall0, sim_t0 = time.perf_counter(), sim.time_s
+            else:
+                for msg in self.link.poll():
+                    if self._take_answer(msg, t_usec):
+                        self.autopilot_alive = True
+                        self._statustext(mavlink.MAV_SEVERITY_NOTICE, "autopilot back: lockstep")
+                        wall0, sim_t0 = time.perf_counter(), sim.time_s
+                        break
+            sim.advance(self.command, sim.ticks_per_sample)
+        self.stats.sim_s = sim.time_s - sim_t0
+        self.stats.wall_s = time.perf_counter() - wall0
+        summary = self.stats.summary(sim)
+        if opts.stats_path is not None:
+            opts.stats_path.write_text(json.dumps(summary, indent=2))
+        return summary
+
+    def close(self) -> None:
+        self.link.close()
+        if self.monitor is not None:
+            self.monitor.close()
