@@ -86,3 +86,44 @@ def run_adaptation_soak(duration_s: float) -> dict[str, Any]:
             "wall_s": round(time.perf_counter() - t0, 1),
         }
     return result
+
+
+def run_stack_bench(duration_s: float = 60.0, realtime_s: float = 10.0,
+                    preset: str = "paper") -> dict[str, Any]:
+    """The headline benchmark: SITL + autopilot processes, paper trajectory, lockstep.
+
+    One run as fast as possible (``rtf``, step latency HIL_SENSOR sent -> HIL_ACTUATOR_CONTROLS
+    received, measured in the simulator) and one at ``--speed 1`` for ``realtime_s`` seconds
+    (pacing jitter: actual minus scheduled send time of each HIL_SENSOR).
+    """
+    from ground.stack import Stack, StackConfig
+
+    fly = ("--preset", preset, "--arm", "--mode", "auto", "--mission", "paper",
+           "--mission-duration", str(duration_s))
+    result: dict[str, Any] = {}
+    for speed, seconds in ((0.0, duration_s), (1.0, realtime_s)):
+        cfg = StackConfig(sitl_args=("--preset", preset, "--speed", str(speed), "--duration", str(seconds),
+                                     "--noise", "0.02", "--initial-depth", "-1"),
+                          autopilot_args=fly)
+        with Stack(cfg) as stack:
+            stack.start()
+            summary = stack.wait_sitl(timeout_s=seconds * 10 + 60)
+        if speed == 0.0:
+            result.update({
+                "rtf": round(summary["rtf"], 1),
+                "step_latency_us_p50": round(summary["step_latency_us_p50"], 1),
+                "step_latency_us_p99": round(summary["step_latency_us_p99"], 1),
+                "control_rate_hz": load_preset(preset).autopilot.control_rate_hz,
+                "physics_rate_hz": summary["physics_rate_hz"],
+                "sim_s": summary["sim_s"],
+                "wall_s": round(summary["wall_s"], 3),
+                "actuator_timeouts": summary["actuator_timeouts"],
+            })
+        else:
+            result.update({
+                "realtime_rtf": round(summary["rtf"], 4),
+                "jitter_us_p50": round(summary["jitter_us_p50"], 1),
+                "jitter_us_p99": round(summary["jitter_us_p99"], 1),
+                "realtime_step_latency_us_p99": round(summary["step_latency_us_p99"], 1),
+            })
+    return result

@@ -44,13 +44,9 @@ def _paper(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from ground.bench import run_core_bench
+    from ground.bench import run_core_bench, run_stack_bench
 
-    if not args.fast:
-        print("depthpilot-ground bench: only --fast (in-process core) is available in this "
-              "version", file=sys.stderr)
-        return 2
-    result = run_core_bench(args.steps)
+    result = run_core_bench(args.steps) if args.fast else run_stack_bench(args.duration, args.realtime_s)
     if args.soak_s > 0:
         from ground.bench import run_adaptation_soak
 
@@ -74,7 +70,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.set_defaults(func=_paper)
     b = sub.add_parser("bench", help="benchmarks")
-    b.add_argument("--fast", action="store_true", help="core only: step cost and in-process speed")
+    b.add_argument("--fast", action="store_true",
+                   help="core only (step cost, in-process speed); default: SITL + autopilot processes")
+    b.add_argument("--duration", type=float, default=60.0, help="simulated seconds of the lockstep run")
+    b.add_argument("--realtime-s", type=float, default=10.0, help="seconds of the --speed 1 run")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--steps", type=int, default=20_000, help="steps per step-cost sample")
     b.add_argument("--soak-s", type=float, default=0.0,
