@@ -46,6 +46,8 @@ class StackConfig:
     sim_port: int = field(default_factory=free_udp_port)
     gcs_port: int | None = None
     monitor_port: int | None = None
+    transport: str = "udp"
+    """``udp`` (default) or ``tcp`` for the simulator link."""
     sitl_args: Sequence[str] = ()
     autopilot_args: Sequence[str] = ()
     log_dir: Path | None = None
@@ -77,14 +79,16 @@ class Stack:
 
     def start_autopilot(self) -> None:
         """Start (or restart) the autopilot."""
-        args = ["--sim", f"udpin:127.0.0.1:{self.config.sim_port}"]
+        scheme = "udpin" if self.config.transport == "udp" else "tcpin"
+        args = ["--sim", f"{scheme}:127.0.0.1:{self.config.sim_port}"]
         if self.config.gcs_port is not None:
             args += ["--gcs", f"udpout:127.0.0.1:{self.config.gcs_port}"]
         self.autopilot = self._spawn("autopilot", [*args, *self.config.autopilot_args], "autopilot")
 
     def start_sitl(self) -> None:
         """Start (or restart) the simulator."""
-        args = ["--link", f"udpout:127.0.0.1:{self.config.sim_port}"]
+        scheme = "udpout" if self.config.transport == "udp" else "tcp"
+        args = ["--link", f"{scheme}:127.0.0.1:{self.config.sim_port}"]
         if self.config.monitor_port is not None:
             args += ["--monitor", f"udpout:127.0.0.1:{self.config.monitor_port}"]
         self.sitl = self._spawn("sitl", [*args, *self.config.sitl_args], "sitl")

@@ -20,7 +20,7 @@ from depthpilot.wire import SIM_TRUTH_NAME
 from ground.collect import MavCollector
 from ground.inprocess import run_inprocess
 from ground.paper import SCENARIOS, load_preset, scenario_configs
-from ground.stack import Stack, StackConfig, free_udp_port
+from ground.stack import Stack, StackConfig, free_tcp_port, free_udp_port
 
 PAPER_ARGS = ("--preset", "paper")
 FLY_ARGS = ("--arm", "--mode", "auto", "--mission", "paper")
@@ -177,3 +177,18 @@ def test_random_bytes_on_the_link_change_nothing(collector: tuple[MavCollector, 
     errors = [m.errors_comm for m in col.of_type("SYS_STATUS")]
     assert max(errors) > 100  # counted, not raised
     assert math.isfinite(summary["final_depth_m"])
+
+
+def test_tcp_link_works_too(collector: tuple[MavCollector, int]) -> None:
+    col, port = collector
+    cfg = StackConfig(sim_port=free_tcp_port(), transport="tcp", gcs_port=port,
+                      sitl_args=(*PAPER_ARGS, "--speed", "0", "--duration", "3"),
+                      autopilot_args=(*PAPER_ARGS, *FLY_ARGS))
+    with Stack(cfg) as stack:
+        stack.start()
+        summary = stack.wait_sitl(60)
+        while col.pump(0.3):
+            pass
+    assert summary["exchanges"] == 299 and summary["actuator_timeouts"] == 0
+    ctrl, _ = _arrays(col)
+    assert ctrl.shape[0] == 150 and np.all(np.isfinite(ctrl[:, 1]))

@@ -1,0 +1,130 @@
+"""Modes, commands and failsafes of the I/O-free autopilot (pure logic, simulated time)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from autopilot.config import AutopilotConfig, FailsafeParams, SensorFailsafeAction
+from autopilot.supervisor import (
+    CommandRefusedError,
+    DepthAutopilot,
+    Failsafe,
+    Mission,
+    Mode,
+    Refusal,
+)
+from autopilot.trajectory import Waypoint
+
+P0, PA_PER_M = 101_325.0, 1025.0 * 9.80665
+
+
+def _p(depth_m: float) -> float:
+    return P0 + PA_PER_M * depth_m
+
+
+def _run(ap: DepthAutopilot, t0: float, seconds: float, depth_m: float | None) -> list:
+    steps = []
+    for k in range(round(seconds * 100)):
+        steps.append(ap.step(t0 + k * 0.01, None if depth_m is None else _p(depth_m)))
+    return steps
+
+
+def test_starts_disarmed_and_arming_needs_a_depth_estimate() -> None:
+    ap = DepthAutopilot(AutopilotConfig())
+    assert ap.mode is Mode.DISARMED
+    with pytest.raises(CommandRefusedError) as exc:
+        ap.arm()
+    assert exc.value.reason is Refusal.TEMPORARILY_REJECTED
+    with pytest.raises(CommandRefusedError):
+        ap.set_mode(Mode.AUTO)
+    step = ap.step(0.0, _p(2.0))
+    assert step.thrust_n == 0.0 and step.mode is Mode.DISARMED
+    ap.arm()
+    step = ap.step(0.01, _p(2.0))
+    assert step.mode is Mode.DEPTH_HOLD and step.reference is not None
+    assert step.reference.depth_m == pytest.approx(2.0, abs=0.01)
+
+
+def test_auto_needs_a_mission_and_setpoints_beyond_the_limit_are_refused() -> None:
+    ap = DepthAutopilot(dataclasses.replace(AutopilotConfig(), depth_limit_m=10.0))
+    ap.step(0.0, _p(1.0))
+    ap.arm()
+    ap.step(0.01, _p(1.0))
+    with pytest.raises(CommandRefusedError, match="no mission"):
+        ap.set_mode(Mode.AUTO)
+    with pytest.raises(CommandRefusedError, match="beyond the limit"):
+        ap.set_guided_depth(12.0)
+    with pytest.raises(CommandRefusedError):
+        ap.set_mission(Mission(waypoints=(Waypoint(depth_m=3.0), Waypoint(depth_m=11.0))))
+    assert ap.mission is None and ap.mode is Mode.DEPTH_HOLD  # nothing changed
+    ap.set_guided_depth(4.0)
+    step = ap.step(0.02, _p(1.0))
+    assert step.mode is Mode.GUIDED
+    final = ap.step(100.0, _p(1.0))
+    assert final.reference is not None and final.reference.depth_m == 4.0
+
+
+def test_stale_sensor_failsafe_zero_thrust_then_depth_hold_on_recovery() -> None:
+    ap = DepthAutopilot(AutopilotConfig(), Mission.paper())
+    ap.step(0.0, _p(0.0))
+    ap.arm()
+    ap.set_mode(Mode.AUTO)
+    flying = _run(ap, 0.01, 2.0, 0.0)
+    assert flying[-1].mode is Mode.AUTO and flying[-1].thrust_n != 0.0
+    silent = _run(ap, 2.01, 1.0, None)
+    # 0.5 s of silence allowed, then the failsafe (announced once) and zero thrust.
+    first = next(i for i, s in enumerate(silent) if Failsafe.SENSOR in s.failsafe)
+    assert first * 0.01 == pytest.approx(0.5, abs=0.015)
+    texts = [e.text for s in silent for e in s.events]
+    assert texts == ["failsafe: depth sensor stale: zero_thrust"]
+    assert all(s.thrust_n == 0.0 for s in silent[first:])
+    back = ap.step(3.01, _p(0.3))
+    assert back.failsafe is Failsafe.NONE and back.mode is Mode.DEPTH_HOLD
+    assert [e.text for e in back.events] == ["depth sensor back", "resuming in depth hold"]
+
+
+def test_surface_action_pushes_up_open_loop() -> None:
+    cfg = dataclasses.replace(AutopilotConfig(), failsafe=FailsafeParams(
+        sensor_action=SensorFailsafeAction.SURFACE, surface_thrust_n=12.0))
+    ap = DepthAutopilot(cfg)
+    ap.step(0.0, _p(5.0))
+    ap.arm()
+    steps = _run(ap, 0.01, 1.0, None)
+    assert steps[-1].thrust_n == -12.0  # up is negative (z positive down)
+
+
+def test_link_lost_raises_the_sensor_failsafe_at_once() -> None:
+    ap = DepthAutopilot(AutopilotConfig())
+    ap.step(0.0, _p(1.0))
+    ap.link_lost()
+    assert Failsafe.SENSOR in ap.failsafe
+    assert [e.text for e in ap.drain_events()] == ["failsafe: simulator link lost: zero_thrust"]
+    assert ap.drain_events() == []
+
+
+def test_depth_limit_failsafe_surfaces_closed_loop() -> None:
+    ap = DepthAutopilot(dataclasses.replace(AutopilotConfig(), depth_limit_m=10.0))
+    ap.step(0.0, _p(9.0))
+    ap.arm()
+    ap.step(0.01, _p(9.0))
+    step = ap.step(0.02, _p(10.5))
+    for k in range(3, 200):
+        step = ap.step(0.01 * k, _p(10.5))
+    assert Failsafe.DEPTH_LIMIT in step.failsafe
+    assert step.reference is not None and step.reference.rate_m_s < 0.0  # ascending
+    assert step.thrust_n < 0.0
+    late = ap.step(500.0, _p(10.5))
+    assert late.reference is not None and late.reference.depth_m == 0.0
+
+
+def test_disarm_is_immediate_zero_thrust() -> None:
+    ap = DepthAutopilot(AutopilotConfig(), Mission.paper())
+    ap.step(0.0, _p(1.0))
+    ap.arm()
+    ap.set_mode(Mode.AUTO)
+    assert ap.step(0.01, _p(1.0)).thrust_n != 0.0
+    ap.disarm()
+    step = ap.step(0.02, _p(1.0))
+    assert step.mode is Mode.DISARMED and step.thrust_n == 0.0
