@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import select
+import socket
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -42,6 +43,10 @@ class MavEndpoint:
         self.mav.robust_parsing = True
         self.url = url
         self._datagrams = isinstance(self.conn, mavutil.mavudp)
+        if self._datagrams:
+            # Bursts of telemetry in fast lockstep outrun the default ~200 kB buffer.
+            with contextlib.suppress(OSError):
+                self.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
         self.bad_frames = 0
         self.frames_in = 0
 

@@ -186,6 +186,8 @@ def test_tcp_link_works_too(collector: tuple[MavCollector, int]) -> None:
                       autopilot_args=(*PAPER_ARGS, *FLY_ARGS))
     with Stack(cfg) as stack:
         stack.start()
+        while stack.sitl is not None and stack.sitl.poll() is None:
+            col.pump(0.05)
         summary = stack.wait_sitl(60)
         while col.pump(0.3):
             pass
