@@ -74,6 +74,7 @@ class AutopilotApp:
         self._link_lost = False
         self._last_heartbeat = -math.inf
         self.steps = 0
+        self._controls = [0.0] * 16
         self.stop = False
 
     # -- output ----------------------------------------------------------------------------------
@@ -109,6 +110,8 @@ class AutopilotApp:
         if msg.fields_updated & HIL_SENSOR_ABS_PRESSURE and math.isfinite(msg.abs_pressure):
             self._pending_pressure_pa = wire_hpa_to_pressure_pa(msg.abs_pressure)
             self._pending_temperature_c = float(msg.temperature)
+        step = None
+        pressure = None
         if self._next_control_usec is None or t_usec >= self._next_control_usec:
             self._next_control_usec = t_usec + self.period_usec
             pressure = self._pending_pressure_pa
@@ -117,15 +120,17 @@ class AutopilotApp:
             self.steps += 1
             self.last_step = step
             self.command = thrust_n_to_wire_control(step.thrust_n, self.config.model.full_thrust_n)
+        # Answer first: the simulator is waiting on it (lockstep); telemetry can follow.
+        controls = self._controls
+        controls[HEAVE_CHANNEL] = self.command
+        self.sim.send(self.sim.mav.hil_actuator_controls_encode(
+            t_usec, controls, base_mode(self.core.mode), HIL_ACTUATOR_LOCKSTEP))
+        if step is not None:
             self._announce(step.events)
             if self.gcs is not None:
                 for out in self.telemetry.messages(t_usec, step, pressure, self._pending_temperature_c,
                                                    self.sim.bad_frames):
                     self.gcs.send(out)
-        controls = [0.0] * 16
-        controls[HEAVE_CHANNEL] = self.command
-        self.sim.send(self.sim.mav.hil_actuator_controls_encode(
-            t_usec, controls, base_mode(self.core.mode), HIL_ACTUATOR_LOCKSTEP))
 
     def _on_sim_message(self, msg: Any) -> None:
         mtype = msg.get_type()

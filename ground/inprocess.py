@@ -95,7 +95,8 @@ def run_inprocess(sitl: SitlConfig, autopilot: AutopilotConfig, mission: Mission
             if sample is not None:
                 pending_pa = wire_hpa_to_pressure_pa(pressure_pa_to_wire_hpa(sample.pressure_pa))
         truth = sim.truth()
-        step = loop.step(sim.time_s, pending_pa)
+        # Same float the autopilot process derives from HIL_SENSOR.time_usec.
+        step = loop.step(sim.time_usec / 1e6, pending_pa)
         measured = (est_params.depth_from_pressure_m(pending_pa) if pending_pa is not None
                     else np.nan)
         pending_pa = None

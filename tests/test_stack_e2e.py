@@ -72,10 +72,12 @@ def test_lockstep_matches_in_process_and_is_deterministic(collector: tuple[MavCo
     sitl, ap = scenario_configs(preset, scenario)
     rec = run_inprocess(sitl, ap, Mission.paper(60.0), 20.0)
     idx = np.searchsorted(np.round(rec.time_s * 1e6).astype(np.int64), ctrl[:, 0].astype(np.int64))
-    np.testing.assert_allclose(ctrl[:, 1], rec.thrust_n[idx], atol=1e-4)  # float32 telemetry
-    np.testing.assert_allclose(ctrl[:, 8], rec.depth_est_m[idx], atol=1e-6)
+    # Same code, same inputs, same floats: equal to the last bit of the float32 telemetry (the
+    # in-process thrust is recorded after the wire's float32 normalization, hence 1e-5 N there).
+    np.testing.assert_allclose(ctrl[:, 1], rec.thrust_n[idx], rtol=0, atol=1e-5)
+    assert np.array_equal(ctrl[:, 8], rec.depth_est_m[idx].astype(np.float32))
     t_idx = np.searchsorted(np.round(rec.time_s * 1e6).astype(np.int64), truth[:, 0].astype(np.int64))
-    np.testing.assert_allclose(truth[:, 1], rec.depth_true_m[t_idx], atol=1e-6)
+    assert np.array_equal(truth[:, 1], rec.depth_true_m[t_idx].astype(np.float32))
     # Second run, same seed: identical telemetry, bit for bit.
     col.messages.clear()
     _fly(col, port, 20.0, ("--initial-depth", "-1", "--noise", "0.02", "--seed", "0"))
