@@ -12,6 +12,7 @@ from autopilot.control.base import ControllerKind, DepthController, ModelParams
 from autopilot.control.pid import PidCascadeController, PidParams
 from autopilot.control.smc import SlidingModeController, SmcParams
 from autopilot.estimator import EstimatorParams
+from autopilot.governor import GovernorParams
 from autopilot.trajectory import TrajectoryLimits
 from depthpilot.config import from_mapping, require
 
@@ -52,6 +53,8 @@ class AutopilotConfig:
     asmc: AsmcParams = field(default_factory=AsmcParams)
     pid: PidParams = field(default_factory=PidParams)
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
+    governor: GovernorParams = field(default_factory=GovernorParams)
+    """Reference governor between the mission and the controller (docs/tuned.md); off by default."""
     trajectory: TrajectoryLimits = field(default_factory=TrajectoryLimits)
     failsafe: FailsafeParams = field(default_factory=FailsafeParams)
     depth_limit_m: float = 100.0
@@ -60,6 +63,8 @@ class AutopilotConfig:
     def __post_init__(self) -> None:
         require(1 <= self.control_rate_hz <= 1000, "control_rate_hz must be in [1, 1000]")
         require(self.depth_limit_m > 0, "depth_limit_m must be > 0")
+        require(not self.governor.enabled or self.governor.thrust_budget_n <= self.model.thrust_limit_n,
+                "governor thrust_budget_n must be <= model thrust_limit_n")
 
 
 def make_controller(config: AutopilotConfig, kind: ControllerKind | None = None) -> DepthController:

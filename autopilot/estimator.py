@@ -19,14 +19,22 @@ Two estimators share one interface (:class:`DepthEstimator`):
 * :class:`FiniteDifferenceEstimator` (``none``): raw depth, first and second backward
   differences for the rates. Exact for noise-free data; useful to measure what the filter buys.
 
-Time is injected: ``update(dt_s, pressure_pa)`` never reads a clock.
+* :class:`ExtendedStateObserver` (``eso``): input-aware, for the ``tuned`` preset
+  (docs/tuned.md, eqs. E1-E3). A linear extended state observer on depth driven by the thrust
+  actually commanded (:meth:`~ExtendedStateObserver.set_thrust`), with the controller's nominal
+  model of eq. (1); its third state d^ (m/s^2) lumps what the model misses (mass and drag
+  mismatch, disturbance). It corrects either on the pressure depth (``eso.source = "pressure"``)
+  or on the Kalman filter's depth (``"kalman"``, the cascade, which keeps the filter's gating).
+
+Time is injected: ``update(dt_s, pressure_pa)`` never reads a clock. Estimators that use the
+input expose ``set_thrust(thrust_n)``; the others accept and ignore it.
 """
 
 from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -34,6 +42,7 @@ from filterpy.common import Q_continuous_white_noise
 from filterpy.kalman import KalmanFilter
 from scipy.linalg import solve_discrete_are
 
+from autopilot.control.base import ModelParams
 from autopilot.types import StateEstimate
 from depthpilot.config import require
 
@@ -45,6 +54,28 @@ class EstimatorKind(enum.Enum):
 
     KALMAN = "kalman"
     NONE = "none"
+    ESO = "eso"
+
+
+class EsoSource(enum.Enum):
+    """What the extended state observer corrects on."""
+
+    PRESSURE = "pressure"
+    """The depth from each pressure sample, directly."""
+    KALMAN = "kalman"
+    """The Kalman filter's depth (cascade): the filter's gating guards the observer."""
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class EsoParams:
+    """Extended state observer (``kind = "eso"``), eqs. (E1)-(E3) of docs/tuned.md."""
+
+    bandwidth_rad_s: float = 2.0
+    """w_o (rad/s): the observer's triple pole; gains 3 w_o, 3 w_o^2, w_o^3."""
+    source: EsoSource = EsoSource.KALMAN
+
+    def __post_init__(self) -> None:
+        require(0 < self.bandwidth_rad_s <= 20, "eso bandwidth_rad_s must be in (0, 20]")
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -66,6 +97,8 @@ class EstimatorParams:
     gravity_m_s2: float = STANDARD_GRAVITY_M_S2
     atmospheric_pa: float = 101_325.0
     """Surface pressure (Pa) subtracted before converting to depth."""
+    eso: EsoParams = field(default_factory=EsoParams)
+    """Observer settings, used when ``kind = "eso"``."""
 
     def __post_init__(self) -> None:
         require(self.measurement_noise_m > 0, "measurement_noise_m must be > 0")
@@ -90,6 +123,9 @@ class DepthEstimator(Protocol):
     rejected_count: int
 
     def update(self, dt_s: float, pressure_pa: float | None) -> StateEstimate: ...
+
+    def set_thrust(self, thrust_n: float) -> None:
+        """The thrust (N) commanded for the coming period (input-aware estimators use it)."""
 
     @property
     def initialized(self) -> bool: ...
@@ -149,6 +185,9 @@ class KalmanDepthEstimator:
         self._initialized = True
         self._consecutive_rejects = 0
 
+    def set_thrust(self, thrust_n: float) -> None:
+        """Input-blind: ignored."""
+
     @property
     def covariance(self) -> np.ndarray:
         """Posterior covariance P (3x3)."""
@@ -203,6 +242,9 @@ class FiniteDifferenceEstimator:
     def initialized(self) -> bool:
         return self._depth_m is not None
 
+    def set_thrust(self, thrust_n: float) -> None:
+        """Input-blind: ignored."""
+
     def update(self, dt_s: float, pressure_pa: float | None) -> StateEstimate:
         """Advance by ``dt_s``; differentiate over the time since the previous sample."""
         self._since_s += dt_s
@@ -221,8 +263,94 @@ class FiniteDifferenceEstimator:
         return self._estimate
 
 
-def make_estimator(params: EstimatorParams) -> KalmanDepthEstimator | FiniteDifferenceEstimator:
-    """Build the estimator ``params.kind`` names."""
+class ExtendedStateObserver:
+    """Linear ESO on depth, driven by the commanded thrust (docs/tuned.md, eqs. E1-E3).
+
+    State [z^, w^, d^] (m, m/s, m/s^2); with the nominal model m^, c^ and the thrust u held over
+    the period (:meth:`set_thrust`), measurement y (pressure depth, or the Kalman depth):
+
+        z^' = w^ + l1 (y - z^)                                    (E1)
+        w^' = (u - c^ w^|w^|) / m^ + d^ + l2 (y - z^)              (E2)
+        d^' = l3 (y - z^),    l1 = 3 w_o, l2 = 3 w_o^2, l3 = w_o^3  (E3)
+
+    discretized as a prediction under held u and d^ (exact for constant acceleration), then a
+    correction scaled by the time since the previous correction. d^ is the acceleration the
+    nominal model misses: with the plant m z'' + c z'|z'| + d = u, at steady state
+    d^ = z'' - (u - c^ z'|z'|)/m^. Feeding the *clipped* thrust keeps d^ an estimate, not an
+    error integrator, so thrust saturation cannot wind it up. Knowing u, the observer does not
+    lag in a manoeuvre the way the input-blind Kalman filter does, so w_o can be low (strong
+    noise rejection) without destabilizing the loop.
+
+    The reported acceleration is the model's, (u - c^ w^|w^|)/m^ + d^, with the last thrust.
+    """
+
+    def __init__(self, params: EstimatorParams, model: ModelParams) -> None:
+        self.params = params
+        self.model = model
+        self._kalman = KalmanDepthEstimator(params) if params.eso.source is EsoSource.KALMAN else None
+        w_o = params.eso.bandwidth_rad_s
+        self._gains = (3.0 * w_o, 3.0 * w_o * w_o, w_o ** 3)
+        self.rejected_count = 0
+        self._initialized = False
+        self._since_s = 0.0
+        self.thrust_n = 0.0
+        self.depth_m = self.rate_m_s = self.disturbance_m_s2 = 0.0
+        self._estimate = StateEstimate(0.0, 0.0, 0.0)
+
+    @property
+    def initialized(self) -> bool:
+        return self._initialized
+
+    def set_thrust(self, thrust_n: float) -> None:
+        """The thrust (N) commanded for the coming period (held until the next update)."""
+        self.thrust_n = thrust_n
+
+    def _accel_m_s2(self) -> float:
+        m = self.model
+        return (self.thrust_n - m.drag_kg_m * self.rate_m_s * abs(self.rate_m_s)) / m.mass_kg \
+            + self.disturbance_m_s2
+
+    def update(self, dt_s: float, pressure_pa: float | None) -> StateEstimate:
+        """Predict over ``dt_s`` (s) under the held thrust, then correct if a sample arrived."""
+        measured: float | None = None
+        if self._kalman is not None:
+            if self._kalman.initialized or pressure_pa is not None:
+                kf = self._kalman.update(dt_s, pressure_pa)
+                self.rejected_count = self._kalman.rejected_count
+                if pressure_pa is not None:
+                    measured = kf.depth_m
+        elif pressure_pa is not None:
+            measured = self.params.depth_from_pressure_m(pressure_pa)
+        if not self._initialized:
+            if measured is None:
+                return self._estimate
+            self._initialized = True
+            self.depth_m, self.rate_m_s, self.disturbance_m_s2 = measured, 0.0, 0.0
+            self._since_s = 0.0
+        else:
+            self._since_s += dt_s
+            if dt_s > 0.0:
+                acc = self._accel_m_s2()
+                self.depth_m += dt_s * self.rate_m_s + 0.5 * dt_s * dt_s * acc
+                self.rate_m_s += dt_s * acc
+            if measured is not None and self._since_s > 0.0:
+                l1, l2, l3 = self._gains
+                h, innovation = self._since_s, measured - self.depth_m
+                self.depth_m += l1 * h * innovation  # (E1)
+                self.rate_m_s += l2 * h * innovation  # (E2)
+                self.disturbance_m_s2 += l3 * h * innovation  # (E3)
+                self._since_s = 0.0
+        self._estimate = StateEstimate(self.depth_m, self.rate_m_s, self._accel_m_s2(),
+                                       self.disturbance_m_s2)
+        return self._estimate
+
+
+def make_estimator(params: EstimatorParams, model: ModelParams | None = None) -> DepthEstimator:
+    """Build the estimator ``params.kind`` names (``eso`` needs the nominal ``model``)."""
     if params.kind is EstimatorKind.KALMAN:
         return KalmanDepthEstimator(params)
+    if params.kind is EstimatorKind.ESO:
+        require(model is not None, "the eso estimator needs the controller's nominal model")
+        assert model is not None
+        return ExtendedStateObserver(params, model)
     return FiniteDifferenceEstimator(params)

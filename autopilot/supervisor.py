@@ -18,6 +18,14 @@ Failsafes (:class:`Failsafe`), each announced once as an event (STATUSTEXT on th
   (if armed) switches to DEPTH_HOLD at the estimated depth.
 * DEPTH_LIMIT: estimated depth beyond ``depth_limit_m``: closed-loop ascent to the surface (0 m),
   held until the operator picks a mode again.
+
+Between the mission reference and the controller sits the optional reference governor
+(``config.governor``, docs/tuned.md): the controller tracks the governed reference, while
+:class:`AutopilotStep` reports the mission's (``reference``) and the governed one
+(``governed_reference``). The governor restarts from the estimate whenever the controller was
+not running in the previous step, and replans onto the estimate while the thrust saturates.
+After each step the thrust commanded is passed to the estimator (``set_thrust``), which the
+input-aware ESO uses for its prediction.
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ from dataclasses import dataclass, field
 from autopilot.config import AutopilotConfig, make_controller
 from autopilot.config import SensorFailsafeAction as FailsafeAction
 from autopilot.estimator import make_estimator
+from autopilot.governor import ReferenceGovernor
 from autopilot.trajectory import DepthTrajectory, TrajectoryError, Waypoint, paper_trajectory
 from autopilot.types import ControlOutput, Reference, StateEstimate
 from depthpilot.config import require
@@ -104,6 +113,8 @@ class AutopilotStep:
     reference: Reference | None
     output: ControlOutput | None
     events: list[Event] = field(default_factory=list)
+    governed_reference: Reference | None = None
+    """What the controller tracked: the governor's reference, or ``reference`` without one."""
 
 
 class DepthAutopilot:
@@ -115,8 +126,9 @@ class DepthAutopilot:
         self.mission = mission
         self.mode = Mode.DISARMED
         self.failsafe = Failsafe.NONE
-        self._estimator = make_estimator(config.estimator)
+        self._estimator = make_estimator(config.estimator, config.model)
         self._controller = make_controller(config)
+        self._governor = ReferenceGovernor(config.governor, config.model)
         self._trajectory: DepthTrajectory | None = None
         self._pending: list[tuple[str, object]] = []
         self._events: list[Event] = []
@@ -196,7 +208,8 @@ class DepthAutopilot:
 
     def reset_time(self) -> None:
         """The simulator restarted (its time went backwards): start estimation afresh."""
-        self._estimator = make_estimator(self.config.estimator)
+        self._estimator = make_estimator(self.config.estimator, self.config.model)
+        self._governor.reset()
         self._last_time_s = None
         self._last_sample_s = None
         self.estimate = None
@@ -294,7 +307,7 @@ class DepthAutopilot:
             self._go_to(time_s, 0.0)
             self._events.append(Event(SEVERITY_CRITICAL, "failsafe: depth limit: surfacing"))
         events, self._events = self._events, []
-        thrust_n, reference, output = 0.0, None, None
+        thrust_n, reference, governed, output = 0.0, None, None, None
         if not self.armed:
             pass
         elif Failsafe.SENSOR in self.failsafe:
@@ -302,10 +315,16 @@ class DepthAutopilot:
                 thrust_n = -abs(fs.surface_thrust_n)
         elif self.estimate is not None and self._trajectory is not None:
             reference = self._trajectory.sample(time_s)
-            output = self._controller.update(self.estimate, reference, dt_s)
+            governed = self._governor.update(reference, self.estimate, dt_s)
+            output = self._controller.update(self.estimate, governed, dt_s)
             thrust_n = output.thrust_n
+            if output.saturated and self.config.governor.replan_on_saturation:
+                self._governor.replan(self.estimate)
+        if output is None:
+            self._governor.reset()
+        self._estimator.set_thrust(thrust_n)
         return AutopilotStep(time_s, thrust_n, self.mode, self.failsafe, self.estimate, reference,
-                             output, events)
+                             output, events, governed)
 
 
 def boot(config: AutopilotConfig, mission: Mission | None, *, arm: bool,

@@ -15,6 +15,7 @@ limit, unless a waypoint sets its own (which must respect them too). Depth is po
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import enum
 import math
 from collections.abc import Sequence
@@ -60,11 +61,14 @@ class Waypoint:
     """Go to ``depth_m`` (m, + down), then hold it for ``hold_s`` seconds.
 
     ``transition_s`` forces the transition duration (s); None picks the fastest within limits.
+    ``rate_m_s`` caps the ascent/descent rate of this transition below the trajectory limits
+    (MAV_CMD_DO_CHANGE_SPEED); None keeps the limits.
     """
 
     depth_m: float
     hold_s: float = 0.0
     transition_s: float | None = None
+    rate_m_s: float | None = None
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.depth_m):
@@ -74,6 +78,8 @@ class Waypoint:
         if self.transition_s is not None and not (
                 math.isfinite(self.transition_s) and self.transition_s > 0):
             raise ConfigError("waypoint transition time must be finite and > 0")
+        if self.rate_m_s is not None and not (math.isfinite(self.rate_m_s) and self.rate_m_s > 0):
+            raise ConfigError("waypoint rate must be finite and > 0")
 
 
 @dataclass(frozen=True, slots=True)
@@ -106,7 +112,12 @@ class DepthTrajectory:
         t, z = start_s, start_depth_m
         for i, wp in enumerate(self.waypoints):
             delta = wp.depth_m - z
-            needed = transition_time_s(delta, self.limits)
+            limits = self.limits
+            if wp.rate_m_s is not None:
+                limits = dataclasses.replace(
+                    limits, max_descent_rate_m_s=min(limits.max_descent_rate_m_s, wp.rate_m_s),
+                    max_ascent_rate_m_s=min(limits.max_ascent_rate_m_s, wp.rate_m_s))
+            needed = transition_time_s(delta, limits)
             duration = needed if wp.transition_s is None else wp.transition_s
             if duration < needed * (1.0 - 1e-9):
                 raise TrajectoryError(

@@ -7,11 +7,16 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True, slots=True)
 class StateEstimate:
-    """Estimated heave state: depth (m), heave rate (m/s), heave acceleration (m/s^2), + down."""
+    """Estimated heave state: depth (m), heave rate (m/s), heave acceleration (m/s^2), + down.
+
+    ``disturbance_accel_m_s2``: the acceleration the controller's nominal model misses (lumped
+    mismatch and disturbance, m/s^2), from input-aware estimators (the ESO); 0 from the others.
+    """
 
     depth_m: float
     heave_rate_m_s: float
     heave_accel_m_s2: float
+    disturbance_accel_m_s2: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

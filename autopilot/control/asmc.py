@@ -16,6 +16,10 @@ Adaptation (16) only grows theta; under sensor noise |e~| |gamma_i| never averag
 theta drifts without bound. ``AdaptationMode.ROBUST`` adds a dead-zone on |e~|, sigma-modification
 towards theta_i(0) and a projection onto [0, theta_max]; ``PAPER`` is eq. (16) exactly.
 Anti-windup: no adaptation while the thrust is saturated, in both modes.
+
+Optional layers for the ``tuned`` preset, off by default (docs/tuned.md), as in the SMC:
+``disturbance_compensation`` kappa subtracts kappa m^ d^ (eq. C1) and ``feedback_lowpass_s``
+low-passes the feedback part of the thrust (eq. C3).
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
-from autopilot.control.base import ModelParams, clip
+from autopilot.control.base import FeedbackLowPass, ModelParams, clip, feedforward_n
 from autopilot.types import ControlOutput, Reference, StateEstimate
 from depthpilot.config import require
 
@@ -59,6 +63,10 @@ class AsmcParams:
     """ROBUST: sigma of the sigma-modification (1/s)."""
     theta_max: float = 20.0
     """ROBUST: projection bound on theta_i."""
+    disturbance_compensation: float = 0.0
+    """kappa (ours): share of the estimated mismatch force m^ d^ compensated (eq. C1); 0 = off."""
+    feedback_lowpass_s: float = 0.0
+    """tau (s, ours): low-pass on the feedback part of the thrust (eq. C3); 0 = off."""
 
     def __post_init__(self) -> None:
         require(self.lambda_per_s > 0, "lambda_per_s must be > 0")
@@ -72,6 +80,8 @@ class AsmcParams:
         require(self.leakage_per_s >= 0, "leakage_per_s must be >= 0")
         require(self.theta_max > max(self.theta_1_initial, self.theta_2_initial),
                 "theta_max must exceed the initial thetas")
+        require(0 <= self.disturbance_compensation <= 1, "disturbance_compensation must be in [0, 1]")
+        require(0 <= self.feedback_lowpass_s <= 10, "feedback_lowpass_s must be in [0, 10]")
 
 
 class AdaptiveSlidingModeController:
@@ -82,10 +92,12 @@ class AdaptiveSlidingModeController:
         self.model = model
         self.theta_1 = params.theta_1_initial
         self.theta_2 = params.theta_2_initial
+        self._lowpass = FeedbackLowPass(params.feedback_lowpass_s)
 
     def reset(self) -> None:
         self.theta_1 = self.params.theta_1_initial
         self.theta_2 = self.params.theta_2_initial
+        self._lowpass.reset()
 
     def _adapt(self, theta: float, theta_0: float, drive: float, dt_s: float) -> float:
         p = self.params
@@ -107,6 +119,10 @@ class AdaptiveSlidingModeController:
         k2 = self.theta_2 + p.eta + p.mu_2
         demand = (m.drag_kg_m * w * abs(w) + m.mass_kg * (reference.accel_m_s2 - lam * err_rate)
                   - k1 * s - k2 * s_dot)  # eq. (12)
+        if p.disturbance_compensation > 0.0:
+            demand -= p.disturbance_compensation * m.mass_kg * estimate.disturbance_accel_m_s2  # (C1)
+        if p.feedback_lowpass_s > 0.0:
+            demand = self._lowpass.apply(demand, feedforward_n(m, reference), dt_s)  # (C3)
         thrust = clip(demand, m.thrust_limit_n)
         saturated = thrust != demand
         if not saturated and dt_s > 0.0:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -55,3 +56,37 @@ def sat(x: float) -> float:
 def clip(value: float, limit: float) -> float:
     """``value`` clipped to [-limit, limit]."""
     return -limit if value < -limit else (limit if value > limit else value)
+
+
+def feedforward_n(model: ModelParams, reference: Reference) -> float:
+    """The reference's model thrust m^ z_d'' + c^ z_d'|z_d'| (N): the part the low-pass skips."""
+    rate = reference.rate_m_s
+    return model.mass_kg * reference.accel_m_s2 + model.drag_kg_m * rate * abs(rate)
+
+
+class FeedbackLowPass:
+    """First-order low-pass on the feedback part of a thrust demand (docs/tuned.md, eq. C3).
+
+    ``u = u_ff + f``, ``f' = (u_raw - u_ff - f) / tau`` (exact discretization for held input),
+    with ``u_ff`` from :func:`feedforward_n`: the noise-free feed-forward passes unfiltered, the
+    noisy feedback is smoothed. ``tau_s = 0`` is off (the demand passes unchanged). The first
+    step after a reset passes the feedback unfiltered.
+    """
+
+    def __init__(self, tau_s: float) -> None:
+        self.tau_s = tau_s
+        self.reset()
+
+    def reset(self) -> None:
+        self._feedback_n: float | None = None
+
+    def apply(self, demand_n: float, feedforward: float, dt_s: float) -> float:
+        """The filtered demand (N) for the raw ``demand_n``."""
+        if self.tau_s <= 0.0:
+            return demand_n
+        raw = demand_n - feedforward
+        if self._feedback_n is None or dt_s <= 0.0:
+            self._feedback_n = raw
+        else:
+            self._feedback_n += (1.0 - math.exp(-dt_s / self.tau_s)) * (raw - self._feedback_n)
+        return feedforward + self._feedback_n

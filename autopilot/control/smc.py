@@ -1,10 +1,20 @@
-"""Conventional sliding-mode control with a boundary layer, eqs. (2)-(7)."""
+"""Conventional sliding-mode control with a boundary layer, eqs. (2)-(7).
+
+Two optional layers for the ``tuned`` preset (docs/tuned.md), both off by default so the paper's
+law is computed unchanged:
+
+* ``disturbance_compensation`` kappa in [0, 1]: subtract ``kappa m^ d^`` (eq. C1), d^ the
+  estimator's lumped model-mismatch acceleration (``StateEstimate.disturbance_accel_m_s2``,
+  from the ESO; 0 from the other estimators).
+* ``feedback_lowpass_s`` tau: first-order low-pass on the feedback part of the thrust, i.e.
+  everything but the reference's model thrust m^ z_d'' + c^ z_d'|z_d'| (eq. C3).
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from autopilot.control.base import ModelParams, clip, sat
+from autopilot.control.base import FeedbackLowPass, ModelParams, clip, feedforward_n, sat
 from autopilot.types import ControlOutput, Reference, StateEstimate
 from depthpilot.config import require
 
@@ -19,11 +29,17 @@ class SmcParams:
     """Boundary-layer thickness phi, in units of s (m/s)."""
     lambda_per_s: float = 0.6
     """Sliding-surface slope lambda (1/s)."""
+    disturbance_compensation: float = 0.0
+    """kappa (ours): share of the estimated mismatch force m^ d^ compensated (eq. C1); 0 = off."""
+    feedback_lowpass_s: float = 0.0
+    """tau (s, ours): low-pass on the feedback part of the thrust (eq. C3); 0 = off."""
 
     def __post_init__(self) -> None:
         require(self.gain_n >= 0, "gain_n must be >= 0")
         require(self.boundary_layer_m_s > 0, "boundary_layer_m_s must be > 0")
         require(self.lambda_per_s > 0, "lambda_per_s must be > 0")
+        require(0 <= self.disturbance_compensation <= 1, "disturbance_compensation must be in [0, 1]")
+        require(0 <= self.feedback_lowpass_s <= 10, "feedback_lowpass_s must be in [0, 10]")
 
 
 class SlidingModeController:
@@ -31,15 +47,17 @@ class SlidingModeController:
 
     The paper prints ``c z'|z|`` and ``lambda z'`` in eq. (6); eq. (4) and the error dynamics
     (20) show the intent, ``c z'|z'|`` and ``lambda z~'`` (docs/derivations.md, I1 and I2).
-    Stateless, so saturation needs no anti-windup.
+    Stateless (but for the optional feedback low-pass), so saturation needs no anti-windup.
     """
 
     def __init__(self, params: SmcParams, model: ModelParams) -> None:
         self.params = params
         self.model = model
+        self._lowpass = FeedbackLowPass(params.feedback_lowpass_s)
 
     def reset(self) -> None:
-        """Nothing to reset."""
+        """Forget the low-pass state (the paper's law has none)."""
+        self._lowpass.reset()
 
     def update(self, estimate: StateEstimate, reference: Reference, dt_s: float) -> ControlOutput:
         p, m = self.params, self.model
@@ -50,6 +68,10 @@ class SlidingModeController:
         demand = (m.drag_kg_m * w * abs(w)
                   + m.mass_kg * (reference.accel_m_s2 - p.lambda_per_s * err_rate)
                   - p.gain_n * sat(s / p.boundary_layer_m_s))  # eq. (6)
+        if p.disturbance_compensation > 0.0:
+            demand -= p.disturbance_compensation * m.mass_kg * estimate.disturbance_accel_m_s2  # (C1)
+        if p.feedback_lowpass_s > 0.0:
+            demand = self._lowpass.apply(demand, feedforward_n(m, reference), dt_s)  # (C3)
         thrust = clip(demand, m.thrust_limit_n)
         s_dot = estimate.heave_accel_m_s2 - reference.accel_m_s2 + p.lambda_per_s * err_rate
         return ControlOutput(thrust, demand, thrust != demand, s, s_dot, p.gain_n, 0.0, 0.0, 0.0)

@@ -1,0 +1,129 @@
+"""Thrust-aware reference governor: a noise-free virtual vehicle that flies onto z_d within a budget.
+
+The mission reference z_d(t) may start far from the vehicle (the paper's z(0) = -1 m against
+z_d(0) = 0). A tracking law fed that reference demands a thrust no thruster has, saturates, and
+reaches the path along an exponential (sliding-surface) tail. The governor instead flies a
+*virtual* vehicle r with the controller's nominal model of eq. (1),
+
+    m^ r'' + c^ r'|r'| = u_r,    |u_r| <= U_gov  (``thrust_budget_n``, below the thrust clamp),
+
+steering it onto z_d with a square-root braking law on eps = r - z_d (docs/tuned.md, eq. G1-G3):
+
+    v_t = z_d' - sqrtctl(eps)                                                       (G1)
+          sqrtctl(x) = k x                                   |x| <= x_l = a_b / k^2
+                     = sgn(x) sqrt(2 a_b (|x| - x_l / 2))    otherwise (C1-continuous)
+    a_r = z_d'' + k_v (v_t - r')                                                    (G2)
+    u_r = clip(m^ a_r + c^ r'|r'|, U_gov),   r'' = (u_r - c^ r'|r'|) / m^             (G3)
+
+and hands the controller the governed reference (r, r', r''). Because r is *integrated* with the
+nominal model under the clipped thrust, it is always a trajectory the nominal vehicle can fly
+within U_gov: the controller's feed-forward m^ r'' + c^ r'|r'| equals u_r, and only the
+feedback part (mismatch, disturbance, noise) needs the margin thrust_limit - U_gov. Once r has
+merged with z_d (exponentially, rates k and k_v) the governed reference is z_d itself.
+
+The braking curve sqrt(2 a_b |eps|) (ArduPilot's sqrt controller) makes the approach close to
+bang-bang: full budget towards the path, then braking at a_b, the time-optimal shape
+(docs/tuned.md, "Physical bound").
+
+Replan (``replan_on_saturation``): when the real thrust clamp saturates anyway (the vehicle
+cannot follow the plan, e.g. under mismatch), the supervisor calls :meth:`replan` with the
+estimate, and the plan restarts from the vehicle's estimated state (r, r' := z^, z^'), so the
+braking point is decided from where the vehicle really is.
+
+Time is injected (``dt_s``); no I/O, no clock.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from autopilot.control.base import ModelParams, clip
+from autopilot.types import Reference, StateEstimate
+from depthpilot.config import require
+
+MAX_SUBSTEP_S = 0.002
+"""The virtual vehicle is integrated in sub-steps of at most this (s) within a control period."""
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class GovernorParams:
+    """Reference-governor settings (docs/tuned.md); ``enabled = False`` passes z_d through."""
+
+    enabled: bool = False
+    thrust_budget_n: float = 14.0
+    """U_gov (N): thrust the plan may use; must not exceed ``model.thrust_limit_n``."""
+    brake_accel_m_s2: float = 0.25
+    """a_b (m/s^2): deceleration of the square-root braking curve (G1)."""
+    gain_per_s: float = 1.0
+    """k (1/s): slope of the braking law near eps = 0 (G1)."""
+    rate_gain_per_s: float = 4.0
+    """k_v (1/s): velocity-loop gain of the virtual vehicle (G2)."""
+    replan_on_saturation: bool = True
+    """Restart the plan from the estimate while the thrust clamp saturates."""
+
+    def __post_init__(self) -> None:
+        require(self.thrust_budget_n > 0, "thrust_budget_n must be > 0")
+        require(self.brake_accel_m_s2 > 0, "brake_accel_m_s2 must be > 0")
+        require(self.gain_per_s > 0, "gain_per_s must be > 0")
+        require(self.rate_gain_per_s > 0, "rate_gain_per_s must be > 0")
+
+
+def sqrt_controller(error: float, gain_per_s: float, accel_m_s2: float) -> float:
+    """Rate (m/s) of eq. (G1): k x near 0, sgn(x) sqrt(2 a (|x| - x_l/2)) beyond x_l = a / k^2."""
+    x_l = accel_m_s2 / (gain_per_s * gain_per_s)
+    if abs(error) <= x_l:
+        return gain_per_s * error
+    return math.copysign(math.sqrt(2.0 * accel_m_s2 * (abs(error) - 0.5 * x_l)), error)
+
+
+class ReferenceGovernor:
+    """The virtual vehicle of eqs. (G1)-(G3); see the module docstring."""
+
+    def __init__(self, params: GovernorParams, model: ModelParams) -> None:
+        require(params.thrust_budget_n <= model.thrust_limit_n,
+                "governor thrust_budget_n must be <= model.thrust_limit_n")
+        self.params = params
+        self.model = model
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the plan; the next :meth:`update` starts it from the estimate."""
+        self.initialized = False
+        self.depth_m = 0.0
+        self.rate_m_s = 0.0
+        self.accel_m_s2 = 0.0
+        self.thrust_n = 0.0
+        """u_r (N): the plan's thrust over the coming period."""
+
+    def _drag_n(self, rate_m_s: float) -> float:
+        return self.model.drag_kg_m * rate_m_s * abs(rate_m_s)
+
+    def replan(self, estimate: StateEstimate) -> None:
+        """Restart the plan from the vehicle's estimated depth and rate (thrust clamp active)."""
+        self.depth_m = estimate.depth_m
+        self.rate_m_s = estimate.heave_rate_m_s
+
+    def update(self, reference: Reference, estimate: StateEstimate, dt_s: float) -> Reference:
+        """Advance the virtual vehicle by ``dt_s`` under the held u_r; the governed reference."""
+        p, m = self.params, self.model
+        if not p.enabled:
+            return reference
+        if not self.initialized:
+            self.initialized = True
+            self.replan(estimate)
+            dt_s = 0.0
+        if dt_s > 0.0:
+            n = max(1, math.ceil(dt_s / MAX_SUBSTEP_S - 1e-9))
+            h = dt_s / n
+            for _ in range(n):
+                acc = (self.thrust_n - self._drag_n(self.rate_m_s)) / m.mass_kg  # (G3)
+                self.depth_m += h * self.rate_m_s + 0.5 * h * h * acc
+                self.rate_m_s += h * acc
+        eps = self.depth_m - reference.depth_m
+        v_t = reference.rate_m_s - sqrt_controller(eps, p.gain_per_s, p.brake_accel_m_s2)  # (G1)
+        a_r = reference.accel_m_s2 + p.rate_gain_per_s * (v_t - self.rate_m_s)  # (G2)
+        drag = self._drag_n(self.rate_m_s)
+        self.thrust_n = clip(m.mass_kg * a_r + drag, p.thrust_budget_n)  # (G3)
+        self.accel_m_s2 = (self.thrust_n - drag) / m.mass_kg
+        return Reference(self.depth_m, self.rate_m_s, self.accel_m_s2)
