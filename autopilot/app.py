@@ -18,8 +18,18 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+from autopilot.commands import addressed_to, handle_command_long, handle_position_target
 from autopilot.config import AutopilotConfig
-from autopilot.supervisor import AutopilotStep, DepthAutopilot, Event, Failsafe, Mission, Mode, boot
+from autopilot.supervisor import (
+    SEVERITY_WARNING,
+    AutopilotStep,
+    DepthAutopilot,
+    Event,
+    Failsafe,
+    Mission,
+    Mode,
+    boot,
+)
 from autopilot.telemetry import TelemetryRates, TelemetryScheduler, base_mode, heartbeat
 from depthpilot.link import MavEndpoint, mavlink
 from depthpilot.wire import (
@@ -32,6 +42,7 @@ from depthpilot.wire import (
     thrust_n_to_wire_control,
     wire_hpa_to_pressure_pa,
 )
+from depthpilot.zenoh_link import ZenohOptions, ZenohVehicleEndpoint
 
 SPIN_S = 0.001
 """Busy-poll window before sleeping on the simulator link (s): in fast lockstep the next
@@ -44,6 +55,8 @@ class AutopilotOptions:
 
     sim_url: str
     gcs_url: str | None = None
+    zenoh: ZenohOptions | None = None
+    """Ground link over Zenoh (None: no Zenoh session)."""
     sysid: int = 1
     arm: bool = False
     mode: Mode | None = None
@@ -59,10 +72,16 @@ class AutopilotApp:
         self.options = options
         self.core: DepthAutopilot = boot(config, options.mission, arm=options.arm, mode=options.mode)
         self.sim = MavEndpoint(options.sim_url, sysid=options.sysid, compid=AUTOPILOT_COMPID)
-        self.gcs = (MavEndpoint(options.gcs_url, sysid=options.sysid, compid=AUTOPILOT_COMPID)
-                    if options.gcs_url else None)
-        out_mav = (self.gcs or self.sim).mav
-        self.telemetry = TelemetryScheduler(out_mav, options.telemetry, config.model.full_thrust_n)
+        self.links: list[Any] = []
+        """Ground links (Zenoh, plain MAVLink): telemetry goes to all, requests come from any."""
+        if options.zenoh is not None:
+            self.links.append(ZenohVehicleEndpoint(options.zenoh, sysid=options.sysid,
+                                                   compid=AUTOPILOT_COMPID))
+        if options.gcs_url:
+            self.links.append(MavEndpoint(options.gcs_url, sysid=options.sysid, compid=AUTOPILOT_COMPID))
+        # A message is built once (with this encoder) and packed by each link with its own seq.
+        self.mav = self.sim.mav
+        self.telemetry = TelemetryScheduler(self.mav, options.telemetry, config.model.full_thrust_n)
         self.period_usec = round(1e6 / config.control_rate_hz)
         self.command = 0.0
         self.last_step: AutopilotStep | None = None
@@ -80,22 +99,20 @@ class AutopilotApp:
     # -- output ----------------------------------------------------------------------------------
 
     def publish(self, msg: Any) -> None:
-        """Telemetry out (to the GCS endpoint when there is one)."""
-        if self.gcs is not None:
-            self.gcs.send(msg)
+        """Telemetry out, to every ground link."""
+        for link in self.links:
+            link.send(msg)
 
     def _announce(self, events: list[Event]) -> None:
-        mav = (self.gcs or self.sim).mav
         for event in events:
-            self.publish(mav.statustext_encode(event.severity, event.text.encode()[:50]))
+            self.publish(self.mav.statustext_encode(event.severity, event.text.encode()[:50]))
 
     def _heartbeat(self, now: float) -> None:
         if now - self._last_heartbeat >= 1.0:
             self._last_heartbeat = now
-            msg = heartbeat(self.sim.mav, self.core.mode, self.core.failsafe)
+            msg = heartbeat(self.mav, self.core.mode, self.core.failsafe)
             self.sim.send(msg)
-            if self.gcs is not None:
-                self.gcs.send(heartbeat(self.gcs.mav, self.core.mode, self.core.failsafe))
+            self.publish(msg)
 
     # -- simulator link --------------------------------------------------------------------------
 
@@ -127,10 +144,10 @@ class AutopilotApp:
             t_usec, controls, base_mode(self.core.mode), HIL_ACTUATOR_LOCKSTEP))
         if step is not None:
             self._announce(step.events)
-            if self.gcs is not None:
+            if self.links:
                 for out in self.telemetry.messages(t_usec, step, pressure, self._pending_temperature_c,
                                                    self.sim.bad_frames):
-                    self.gcs.send(out)
+                    self.publish(out)
 
     def _on_sim_message(self, msg: Any) -> None:
         mtype = msg.get_type()
@@ -141,10 +158,9 @@ class AutopilotApp:
             self._on_hil_sensor(msg)
         elif mtype == "HIL_STATE_QUATERNION" or (
                 mtype == "DEBUG_FLOAT_ARRAY" and msg.name.encode() == SIM_TRUTH_NAME):
-            if self.gcs is not None:
-                self.gcs.send(msg)  # ground truth: forwarded for logs, never used for control
-        elif mtype == "STATUSTEXT" and self.gcs is not None:
-            self.gcs.send(msg)
+            self.publish(msg)  # ground truth: forwarded for logs, never used for control
+        elif mtype == "STATUSTEXT":
+            self.publish(msg)
 
     # -- loop ------------------------------------------------------------------------------------
 
@@ -159,13 +175,20 @@ class AutopilotApp:
         self.sim.wait(timeout_s, spin_s=SPIN_S)
         for msg in self.sim.poll():
             self._on_sim_message(msg)
-        if self.gcs is not None:
-            for msg in self.gcs.poll():
-                self.on_gcs_message(msg)
+        for link in self.links:
+            for msg in link.poll():
+                self.on_gcs_message(link, msg)
 
-    def on_gcs_message(self, msg: Any) -> None:
-        """Ground-station input; commands arrive with the ground station (issue 4)."""
-        del msg
+    def on_gcs_message(self, link: Any, msg: Any) -> None:
+        """A request from a ground link; replies go back on the same link."""
+        sysid, compid = self.options.sysid, AUTOPILOT_COMPID
+        if not addressed_to(msg, sysid, compid):
+            return
+        mtype = msg.get_type()
+        if mtype == "COMMAND_LONG":
+            link.send(handle_command_long(self.core, self.telemetry, self.mav, msg))
+        elif mtype == "SET_POSITION_TARGET_LOCAL_NED" and not handle_position_target(self.core, msg):
+            self._announce([Event(SEVERITY_WARNING, f"guided depth {msg.z:.2f} m refused"[:50])])
 
     def run(self) -> None:
         while not self.stop:
@@ -177,8 +200,8 @@ class AutopilotApp:
 
     def close(self) -> None:
         self.sim.close()
-        if self.gcs is not None:
-            self.gcs.close()
+        for link in self.links:
+            link.close()
 
 
 __all__ = ["AutopilotApp", "AutopilotOptions", "mavlink"]

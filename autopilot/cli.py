@@ -17,7 +17,8 @@ from depthpilot.config import ConfigError
 from depthpilot.link import LinkError
 from depthpilot.presets import PRESETS, config_document
 from depthpilot.process import fail, on_termination
-from depthpilot.wire import AUTOPILOT_SIM_URL_DEFAULT, VEHICLE_SYSID_DEFAULT
+from depthpilot.wire import AUTOPILOT_SIM_URL_DEFAULT, VEHICLE_SYSID_DEFAULT, ZENOH_LISTEN_DEFAULT
+from depthpilot.zenoh_link import ZenohLinkError, vehicle_options
 
 PROG = "depthpilot-autopilot"
 MODES = {"depth_hold": Mode.DEPTH_HOLD, "auto": Mode.AUTO, "guided": Mode.GUIDED}
@@ -30,6 +31,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sim", default=AUTOPILOT_SIM_URL_DEFAULT,
                    help=f"simulator link, mavutil string (default {AUTOPILOT_SIM_URL_DEFAULT})")
     p.add_argument("--gcs", help="plain MAVLink ground-station endpoint, e.g. udpout:127.0.0.1:14550")
+    p.add_argument("--listen", action="append", metavar="ENDPOINT",
+                   help=f"Zenoh endpoint to listen on (repeatable; default {ZENOH_LISTEN_DEFAULT})")
+    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="Zenoh endpoint to connect to, e.g. a router tcp/10.0.0.2:7447 (repeatable)")
+    p.add_argument("--zenoh-config", type=Path, help="Zenoh json5 configuration file")
+    p.add_argument("--no-zenoh", action="store_true", help="no Zenoh session (plain --gcs only)")
     p.add_argument("--sysid", type=int, default=VEHICLE_SYSID_DEFAULT)
     p.add_argument("--controller", choices=[k.value for k in ControllerKind])
     p.add_argument("--estimator", choices=[k.value for k in EstimatorKind])
@@ -63,10 +70,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return fail(PROG, "--mode auto needs --mission", 2)
     try:
         config = config_from_args(args)
+        zenoh_opts = None if args.no_zenoh else vehicle_options(args.listen, args.connect, args.zenoh_config)
         options = AutopilotOptions(sim_url=args.sim, gcs_url=args.gcs, sysid=args.sysid,
-                                   arm=args.arm, mode=mode, mission=mission)
+                                   arm=args.arm, mode=mode, mission=mission, zenoh=zenoh_opts)
         app = AutopilotApp(config, options)
-    except (ConfigError, LinkError) as exc:
+    except (ConfigError, LinkError, ZenohLinkError) as exc:
         return fail(PROG, str(exc))
 
     def stop() -> None:

@@ -72,7 +72,7 @@ class EsoParams:
 
     bandwidth_rad_s: float = 2.0
     """w_o (rad/s): the observer's triple pole; gains 3 w_o, 3 w_o^2, w_o^3."""
-    source: EsoSource = EsoSource.KALMAN
+    source: EsoSource = EsoSource.PRESSURE
 
     def __post_init__(self) -> None:
         require(0 < self.bandwidth_rad_s <= 20, "eso bandwidth_rad_s must be in (0, 20]")
@@ -282,6 +282,11 @@ class ExtendedStateObserver:
     noise rejection) without destabilizing the loop.
 
     The reported acceleration is the model's, (u - c^ w^|w^|)/m^ + d^, with the last thrust.
+
+    Gating (source ``pressure``): a sample whose innovation exceeds ``gate_sigma`` times
+    ``measurement_noise_m`` is dropped (predict only) and counted; after ``gate_reset_after``
+    consecutive drops the observer re-initializes on the measurement, as the Kalman filter does.
+    With source ``kalman`` the filter gates and the observer corrects on its depth.
     """
 
     def __init__(self, params: EstimatorParams, model: ModelParams) -> None:
@@ -292,6 +297,7 @@ class ExtendedStateObserver:
         self._gains = (3.0 * w_o, 3.0 * w_o * w_o, w_o ** 3)
         self.rejected_count = 0
         self._initialized = False
+        self._consecutive_rejects = 0
         self._since_s = 0.0
         self.thrust_n = 0.0
         self.depth_m = self.rate_m_s = self.disturbance_m_s2 = 0.0
@@ -321,10 +327,22 @@ class ExtendedStateObserver:
                     measured = kf.depth_m
         elif pressure_pa is not None:
             measured = self.params.depth_from_pressure_m(pressure_pa)
+        if measured is not None and self._initialized and self._kalman is None:
+            gate_m = self.params.gate_sigma * self.params.measurement_noise_m
+            if gate_m > 0.0 and abs(measured - self.depth_m - dt_s * self.rate_m_s) > gate_m:
+                self.rejected_count += 1
+                self._consecutive_rejects += 1
+                if self._consecutive_rejects >= self.params.gate_reset_after:
+                    self._initialized = False  # a real step: start afresh on it
+                else:
+                    measured = None
+            else:
+                self._consecutive_rejects = 0
         if not self._initialized:
             if measured is None:
                 return self._estimate
             self._initialized = True
+            self._consecutive_rejects = 0
             self.depth_m, self.rate_m_s, self.disturbance_m_s2 = measured, 0.0, 0.0
             self._since_s = 0.0
         else:

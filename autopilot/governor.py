@@ -15,9 +15,14 @@ steering it onto z_d with a square-root braking law on eps = r - z_d (docs/tuned
     a_r = z_d'' + k_v (v_t - r')                                                    (G2)
     u_r = clip(m^ a_r + c^ r'|r'|, U_gov),   r'' = (u_r - c^ r'|r'|) / m^             (G3)
 
-and hands the controller the governed reference (r, r', r''). Because r is *integrated* with the
-nominal model under the clipped thrust, it is always a trajectory the nominal vehicle can fly
-within U_gov: the controller's feed-forward m^ r'' + c^ r'|r'| equals u_r, and only the
+and hands the controller the governed reference (r, r', r''). r'' is held over each control
+period (zero-order hold on the plan's acceleration, exact double integration):
+
+    r(t + dt) = r + dt r' + dt^2 r'' / 2,   r'(t + dt) = r' + dt r''                     (G4)
+
+Because r is *integrated* from the clipped thrust, it is always a trajectory the nominal vehicle
+can fly within U_gov (to within the drag change over one period, c^ |d(r'|r'|)| <= 0.4 N at
+the paper's rates): the controller's feed-forward m^ r'' + c^ r'|r'| equals u_r, and only the
 feedback part (mismatch, disturbance, noise) needs the margin thrust_limit - U_gov. Once r has
 merged with z_d (exponentially, rates k and k_v) the governed reference is z_d itself.
 
@@ -41,9 +46,6 @@ from dataclasses import dataclass
 from autopilot.control.base import ModelParams, clip
 from autopilot.types import Reference, StateEstimate
 from depthpilot.config import require
-
-MAX_SUBSTEP_S = 0.002
-"""The virtual vehicle is integrated in sub-steps of at most this (s) within a control period."""
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -95,6 +97,7 @@ class ReferenceGovernor:
         self.accel_m_s2 = 0.0
         self.thrust_n = 0.0
         """u_r (N): the plan's thrust over the coming period."""
+        self._last_ref_accel_m_s2: float | None = None
 
     def _drag_n(self, rate_m_s: float) -> float:
         return self.model.drag_kg_m * rate_m_s * abs(rate_m_s)
@@ -113,16 +116,19 @@ class ReferenceGovernor:
             self.initialized = True
             self.replan(estimate)
             dt_s = 0.0
-        if dt_s > 0.0:
-            n = max(1, math.ceil(dt_s / MAX_SUBSTEP_S - 1e-9))
-            h = dt_s / n
-            for _ in range(n):
-                acc = (self.thrust_n - self._drag_n(self.rate_m_s)) / m.mass_kg  # (G3)
-                self.depth_m += h * self.rate_m_s + 0.5 * h * h * acc
-                self.rate_m_s += h * acc
+        if dt_s > 0.0:  # the plan's acceleration is held over the period (G4)
+            self.depth_m += dt_s * self.rate_m_s + 0.5 * dt_s * dt_s * self.accel_m_s2
+            self.rate_m_s += dt_s * self.accel_m_s2
+        # z_d'' extrapolated to the middle of the coming period (2nd-order Adams-Bashforth): u_r
+        # is held over the period, and holding z_d''(t_k) would leave r lagging z_d by about
+        # jerk * dt / (2 k k_v), 3e-6 m on the paper's path; the extrapolation makes it O(dt^2).
+        accel_ff = reference.accel_m_s2
+        if self._last_ref_accel_m_s2 is not None and dt_s > 0.0:
+            accel_ff += 0.5 * (reference.accel_m_s2 - self._last_ref_accel_m_s2)
+        self._last_ref_accel_m_s2 = reference.accel_m_s2
         eps = self.depth_m - reference.depth_m
         v_t = reference.rate_m_s - sqrt_controller(eps, p.gain_per_s, p.brake_accel_m_s2)  # (G1)
-        a_r = reference.accel_m_s2 + p.rate_gain_per_s * (v_t - self.rate_m_s)  # (G2)
+        a_r = accel_ff + p.rate_gain_per_s * (v_t - self.rate_m_s)  # (G2)
         drag = self._drag_n(self.rate_m_s)
         self.thrust_n = clip(m.mass_kg * a_r + drag, p.thrust_budget_n)  # (G3)
         self.accel_m_s2 = (self.thrust_n - drag) / m.mass_kg

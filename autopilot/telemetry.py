@@ -83,44 +83,101 @@ def sys_status(mav: mavlink.MAVLink, mode: Mode, failsafe: Failsafe, errors_comm
                                  0, 0, 0, 0)
 
 
+STREAM_IDS = {
+    "SYS_STATUS": mavlink.MAVLINK_MSG_ID_SYS_STATUS,
+    "LOCAL_POSITION_NED": mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    "SCALED_PRESSURE": mavlink.MAVLINK_MSG_ID_SCALED_PRESSURE,
+    "POSITION_TARGET_LOCAL_NED": mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
+    "ACTUATOR_OUTPUT_STATUS": mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
+    "DEBUG_FLOAT_ARRAY": mavlink.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY,
+    "MISSION_CURRENT": mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,
+}
+"""Streams whose rate MAV_CMD_SET_MESSAGE_INTERVAL can change (message id by name)."""
+
+
 class TelemetryScheduler:
-    """Decides which streams are due at simulated ``time_usec`` and builds their messages."""
+    """Decides which streams are due at simulated ``time_usec`` and builds their messages.
+
+    Each stream has its own interval (us of simulated time); :meth:`set_interval` implements
+    MAV_CMD_SET_MESSAGE_INTERVAL (-1 disables, 0 restores the default).
+    """
 
     def __init__(self, mav: mavlink.MAVLink, rates: TelemetryRates, full_thrust_n: float) -> None:
         self.mav = mav
-        self.rates = rates
         self.full_thrust_n = full_thrust_n
-        self._next_fast_usec = 0
-        self._next_status_usec = 0
+        self.rates = rates
+        self._interval: dict[int, int] = {}
+        self._next: dict[int, int] = {}
+        self.set_rates(rates)
+
+    def _defaults(self, rates: TelemetryRates) -> dict[int, int]:
+        def us(hz: float) -> int:
+            return round(1e6 / hz) if hz > 0 else -1
+
+        fast = us(rates.fast_hz)
+        return {STREAM_IDS["SYS_STATUS"]: us(rates.sys_status_hz),
+                STREAM_IDS["MISSION_CURRENT"]: us(rates.sys_status_hz),
+                **{STREAM_IDS[name]: fast for name in ("LOCAL_POSITION_NED", "SCALED_PRESSURE",
+                                                        "POSITION_TARGET_LOCAL_NED",
+                                                        "ACTUATOR_OUTPUT_STATUS", "DEBUG_FLOAT_ARRAY")}}
+
+    def set_rates(self, rates: TelemetryRates) -> None:
+        """Apply group rates (parameters TLM_*); per-message overrides are dropped."""
+        self.rates = rates
+        self._interval = self._defaults(rates)
+
+    def set_interval(self, msg_id: int, interval_us: float) -> bool:
+        """MAV_CMD_SET_MESSAGE_INTERVAL; False for a message this autopilot does not stream."""
+        if msg_id not in self._interval or not math.isfinite(interval_us):
+            return False
+        if interval_us == 0:
+            self._interval[msg_id] = self._defaults(self.rates)[msg_id]
+        elif interval_us < 0:
+            self._interval[msg_id] = -1
+        else:
+            self._interval[msg_id] = max(1000, round(interval_us))
+        self._next[msg_id] = 0
+        return True
+
+    def interval_us(self, msg_id: int) -> int | None:
+        return self._interval.get(msg_id)
 
     def reset(self) -> None:
         """Simulated time restarted."""
-        self._next_fast_usec = 0
-        self._next_status_usec = 0
+        self._next.clear()
+
+    def _due(self, msg_id: int, time_usec: int) -> bool:
+        interval = self._interval[msg_id]
+        if interval < 0 or time_usec < self._next.get(msg_id, 0):
+            return False
+        self._next[msg_id] = time_usec + interval
+        return True
 
     def messages(self, time_usec: int, step: AutopilotStep, pressure_pa: float | None,
-                 temperature_c: float, errors_comm: int) -> list[Any]:
+                 temperature_c: float, errors_comm: int, mission_seq: int = 0) -> list[Any]:
         mav, out = self.mav, []
         ms = time_usec // 1000
-        if self.rates.sys_status_hz > 0 and time_usec >= self._next_status_usec:
-            self._next_status_usec = time_usec + round(1e6 / self.rates.sys_status_hz)
+        ids = STREAM_IDS
+        est, ref, ctl = step.estimate, step.reference, step.output
+        nan = math.nan
+        if self._due(ids["SYS_STATUS"], time_usec):
             out.append(sys_status(mav, step.mode, step.failsafe, errors_comm))
-        if self.rates.fast_hz > 0 and time_usec >= self._next_fast_usec:
-            self._next_fast_usec = time_usec + round(1e6 / self.rates.fast_hz)
-            est, ref, ctl = step.estimate, step.reference, step.output
-            nan = math.nan
-            if est is not None:
-                out.append(mav.local_position_ned_encode(ms, 0.0, 0.0, est.depth_m, 0.0, 0.0,
-                                                         est.heave_rate_m_s))
-            if pressure_pa is not None:
-                out.append(mav.scaled_pressure_encode(ms, pressure_pa / 100.0, 0.0,
-                                                      round(temperature_c * 100)))
-            if ref is not None:
-                out.append(mav.position_target_local_ned_encode(
-                    ms, mavlink.MAV_FRAME_LOCAL_NED, _TARGET_MASK, 0.0, 0.0, ref.depth_m, 0.0, 0.0,
-                    ref.rate_m_s, 0.0, 0.0, ref.accel_m_s2, 0.0, 0.0))
+        if self._due(ids["MISSION_CURRENT"], time_usec):
+            out.append(mav.mission_current_encode(mission_seq))
+        if self._due(ids["LOCAL_POSITION_NED"], time_usec) and est is not None:
+            out.append(mav.local_position_ned_encode(ms, 0.0, 0.0, est.depth_m, 0.0, 0.0,
+                                                     est.heave_rate_m_s))
+        if self._due(ids["SCALED_PRESSURE"], time_usec) and pressure_pa is not None:
+            out.append(mav.scaled_pressure_encode(ms, pressure_pa / 100.0, 0.0,
+                                                  round(temperature_c * 100)))
+        if self._due(ids["POSITION_TARGET_LOCAL_NED"], time_usec) and ref is not None:
+            out.append(mav.position_target_local_ned_encode(
+                ms, mavlink.MAV_FRAME_LOCAL_NED, _TARGET_MASK, 0.0, 0.0, ref.depth_m, 0.0, 0.0,
+                ref.rate_m_s, 0.0, 0.0, ref.accel_m_s2, 0.0, 0.0))
+        if self._due(ids["ACTUATOR_OUTPUT_STATUS"], time_usec):
             actuators = [step.thrust_n / self.full_thrust_n] + [0.0] * 31
             out.append(mav.actuator_output_status_encode(time_usec, 1, actuators))
+        if self._due(ids["DEBUG_FLOAT_ARRAY"], time_usec):
             data = [step.thrust_n,
                     ctl.s if ctl else nan, ctl.s_dot if ctl else nan,
                     ctl.gain_1 if ctl else nan, ctl.gain_2 if ctl else nan,

@@ -84,3 +84,35 @@ def wire_control_to_thrust_n(control: float, max_thrust_n: float) -> float:
     if not math.isfinite(control):
         return 0.0
     return max(-1.0, min(1.0, control)) * max_thrust_n
+
+
+# --- The ground link over Eclipse Zenoh (docs/protocol.md, "Ground link") ----------------------
+# One raw MAVLink 2 frame per sample. The autopilot publishes on .../mavlink/out what it sends,
+# takes frames for it from .../mavlink/in, and holds the liveliness token .../alive.
+
+ZENOH_PREFIX = "depthpilot/vehicle"
+ZENOH_LISTEN_DEFAULT = "tcp/127.0.0.1:7447"
+"""Where the autopilot listens and the ground connects by default (loopback only)."""
+
+
+def key_mavlink_out(sysid: int | str) -> str:
+    """Frames the vehicle sends (telemetry, ACKs, mission and parameter replies)."""
+    return f"{ZENOH_PREFIX}/{sysid}/mavlink/out"
+
+
+def key_mavlink_in(sysid: int | str) -> str:
+    """Frames for the vehicle (commands, mission and parameter requests)."""
+    return f"{ZENOH_PREFIX}/{sysid}/mavlink/in"
+
+
+def key_alive(sysid: int | str) -> str:
+    """Liveliness token of a running autopilot."""
+    return f"{ZENOH_PREFIX}/{sysid}/alive"
+
+
+def sysid_from_key(key: str) -> int | None:
+    """The sysid in a ``depthpilot/vehicle/<sysid>/...`` key, or None."""
+    parts = key.split("/")
+    if len(parts) >= 3 and parts[0] + "/" + parts[1] == ZENOH_PREFIX and parts[2].isdigit():
+        return int(parts[2])
+    return None

@@ -46,6 +46,8 @@ class StackConfig:
     sim_port: int = field(default_factory=free_udp_port)
     gcs_port: int | None = None
     monitor_port: int | None = None
+    zenoh_port: int | None = None
+    """Autopilot listens for Zenoh on tcp/127.0.0.1:<port>; None: no Zenoh session."""
     transport: str = "udp"
     """``udp`` (default) or ``tcp`` for the simulator link."""
     sitl_args: Sequence[str] = ()
@@ -83,6 +85,10 @@ class Stack:
         args = ["--sim", f"{scheme}:127.0.0.1:{self.config.sim_port}"]
         if self.config.gcs_port is not None:
             args += ["--gcs", f"udpout:127.0.0.1:{self.config.gcs_port}"]
+        if self.config.zenoh_port is not None:
+            args += ["--listen", f"tcp/127.0.0.1:{self.config.zenoh_port}"]
+        else:
+            args += ["--no-zenoh"]
         self.autopilot = self._spawn("autopilot", [*args, *self.config.autopilot_args], "autopilot")
 
     def start_sitl(self) -> None:

@@ -1,0 +1,555 @@
+"""MAVLink parameters: every tunable of the autopilot as a named, ranged, persistent parameter.
+
+Pure logic, no sockets and no clock. Three parts:
+
+* :data:`PARAMS`, the registry: one :class:`ParamSpec` per tunable, with an ArduPilot-like name
+  (<= 16 characters, the MAVLink ``param_id`` limit), a dotted path into
+  :class:`~autopilot.config.AutopilotConfig` or :class:`~autopilot.telemetry.TelemetryRates`, an
+  inclusive range, a unit and a description. Enum settings map explicit integer codes to the
+  Enum's *values* (strings), so the registry imports no Enum and a renamed member, like a renamed
+  field, is caught by ``tests/test_params.py`` (and by :class:`ParamStore` at construction), never
+  at import.
+* :class:`ParamStore`: the values in force. ``set`` checks the range, then builds the new frozen
+  config with :func:`depthpilot.config.replace_path`, so every dataclass rule (including
+  cross-field ones such as eq. (15), lambda < alpha) also refuses; nothing changes on error.
+  Accepted values that differ from the base config are persisted atomically as JSON.
+* :func:`param_value_msg` and :func:`handle_param_message`: the MAVLink parameter protocol
+  (PARAM_REQUEST_LIST, PARAM_REQUEST_READ, PARAM_SET -> PARAM_VALUE), on a pymavlink encoder.
+
+Wire convention (ArduPilot's): every value travels as ``MAV_PARAM_TYPE_REAL32``, integers, booleans
+and Enum codes included (C cast, not byte-wise). The protocol's resolution is float32, so a value
+whose float32 equals the one in force is a no-op, and one whose float32 equals the base value
+restores the base value exactly (a GCS writing back what it displays changes nothing).
+
+docs/parameters.md holds :func:`markdown_table`'s output; a test keeps the two equal.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import json
+import math
+import os
+import re
+import struct
+import tempfile
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from autopilot.config import AutopilotConfig
+from autopilot.telemetry import TelemetryRates
+from depthpilot.config import ConfigError, replace_path
+from depthpilot.link import mavlink
+
+PARAM_FILE_VERSION = 1
+"""``version`` field of the persisted JSON file."""
+
+PARAM_ID_MAX_LEN = 16
+"""MAVLink ``param_id`` is char[16], NUL-terminated only when shorter."""
+
+_NAME_RE = re.compile(r"^[A-Z][A-Z0-9_]*$")
+
+
+class ParamError(ValueError):
+    """A parameter was refused: unknown name, bad value, rejected config, or a bad persisted file.
+
+    ``name`` is the parameter name (or the file path for file errors); ``reason`` says why.
+    """
+
+    def __init__(self, name: str, reason: str) -> None:
+        super().__init__(f"{name}: {reason}")
+        self.name = name
+        self.reason = reason
+
+
+class ParamTarget(enum.Enum):
+    """Which frozen object a parameter's path points into."""
+
+    AUTOPILOT = "autopilot"
+    """:class:`~autopilot.config.AutopilotConfig`."""
+    TELEMETRY = "telemetry"
+    """:class:`~autopilot.telemetry.TelemetryRates`."""
+
+
+class ParamKind(enum.Enum):
+    """Type of the setting behind a parameter (all travel as REAL32)."""
+
+    FLOAT = "float"
+    INT = "int"
+    """Rounded to the nearest integer (Python ``round``: halves to even)."""
+    BOOL = "bool"
+    """0 = false, 1 = true."""
+    ENUM = "enum"
+    """Integer code -> Enum value, from :attr:`ParamSpec.choices`."""
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class ParamSpec:
+    """One MAVLink parameter: name, where it lives, its range and meaning."""
+
+    name: str
+    """MAVLink param_id: upper-case, digits and '_', at most 16 characters."""
+    target: ParamTarget
+    path: str
+    """Dotted path inside the target object, e.g. ``smc.gain_n``."""
+    kind: ParamKind
+    min_value: float
+    max_value: float
+    """Inclusive range, at least as strict as the dataclass validation (which still applies)."""
+    unit: str
+    description: str
+    choices: tuple[tuple[int, str], ...] = ()
+    """ENUM only: (code, Enum value) pairs, e.g. ((0, "smc"), (1, "asmc"), (2, "pid"))."""
+    reboot_required: bool = False
+    """The running autopilot reads it only at start-up (the caller applies it on restart)."""
+
+    def __post_init__(self) -> None:
+        if not (len(self.name) <= PARAM_ID_MAX_LEN and _NAME_RE.match(self.name)):
+            raise ValueError(f"bad parameter name {self.name!r}")
+        if not (math.isfinite(self.min_value) and math.isfinite(self.max_value)
+                and self.min_value <= self.max_value):
+            raise ValueError(f"{self.name}: bad range [{self.min_value}, {self.max_value}]")
+        if (self.kind is ParamKind.ENUM) != bool(self.choices):
+            raise ValueError(f"{self.name}: choices are required for, and only for, ENUM parameters")
+        codes = [code for code, _ in self.choices]
+        if len(set(codes)) != len(codes) or len({v for _, v in self.choices}) != len(codes):
+            raise ValueError(f"{self.name}: duplicate codes or values in choices")
+
+    @property
+    def full_path(self) -> str:
+        """``autopilot.smc.gain_n`` or ``telemetry.fast_hz``."""
+        return f"{self.target.value}.{self.path}"
+
+    def code_of(self, enum_value: str) -> int:
+        """ENUM: the integer code of Enum value ``enum_value``."""
+        for code, value in self.choices:
+            if value == enum_value:
+                return code
+        raise ParamError(self.name, f"{enum_value!r} has no code")
+
+    def range_text(self) -> str:
+        """The range as the docs show it."""
+        if self.kind is ParamKind.ENUM:
+            return ", ".join(f"{code} {value}" for code, value in self.choices)
+        if self.kind is ParamKind.BOOL:
+            return "0 off, 1 on"
+        return f"{_fmt(self.min_value)} .. {_fmt(self.max_value)}"
+
+
+def _fmt(value: float) -> str:
+    return f"{value:g}"
+
+
+def _f32(value: float) -> float:
+    """``value`` as the float32 the wire carries (inf beyond float32's range)."""
+    try:
+        return float(struct.unpack("<f", struct.pack("<f", value))[0])
+    except OverflowError:
+        return math.copysign(math.inf, value)
+
+
+_A, _T = ParamTarget.AUTOPILOT, ParamTarget.TELEMETRY
+
+
+def _real(name: str, path: str, lo: float, hi: float, unit: str, description: str, *,
+          target: ParamTarget = _A, reboot: bool = False) -> ParamSpec:
+    return ParamSpec(name=name, target=target, path=path, kind=ParamKind.FLOAT, min_value=lo,
+                     max_value=hi, unit=unit, description=description, reboot_required=reboot)
+
+
+def _int(name: str, path: str, lo: int, hi: int, unit: str, description: str) -> ParamSpec:
+    return ParamSpec(name=name, target=_A, path=path, kind=ParamKind.INT, min_value=lo, max_value=hi,
+                     unit=unit, description=description)
+
+
+def _bool(name: str, path: str, description: str) -> ParamSpec:
+    return ParamSpec(name=name, target=_A, path=path, kind=ParamKind.BOOL, min_value=0, max_value=1,
+                     unit="", description=description)
+
+
+def _enum(name: str, path: str, values: Sequence[str], description: str) -> ParamSpec:
+    choices = tuple(enumerate(values))
+    return ParamSpec(name=name, target=_A, path=path, kind=ParamKind.ENUM, min_value=0,
+                     max_value=len(values) - 1, unit="", description=description, choices=choices)
+
+
+PARAMS: tuple[ParamSpec, ...] = (
+    # -- loop and controller choice
+    _enum("CTRL_TYPE", "controller", ("smc", "asmc", "pid"), "Depth controller"),
+    _real("LOOP_RATE_HZ", "control_rate_hz", 1, 1000, "Hz",
+          "Control loop rate; the sensor rate must be a multiple", reboot=True),
+    # -- nominal model and thrust
+    _real("MDL_MASS", "model.mass_kg", 0.1, 10000, "kg", "Nominal mass m^ of eq. (1), added mass included"),
+    _real("MDL_DRAG", "model.drag_kg_m", 0, 100000, "kg/m", "Nominal quadratic drag c^ of eq. (1)"),
+    _real("MOT_THR_LIM", "model.thrust_limit_n", 0.1, 10000, "N",
+          "Thrust command saturation; at most the thruster full scale"),
+    # -- SMC, eqs. (2)-(7)
+    _real("SMC_K", "smc.gain_n", 0, 10000, "N", "SMC switching gain K"),
+    _real("SMC_PHI", "smc.boundary_layer_m_s", 0.0001, 100, "m/s", "SMC boundary-layer thickness phi"),
+    _real("SMC_LAMBDA", "smc.lambda_per_s", 0.001, 100, "1/s", "SMC sliding-surface slope lambda"),
+    _real("SMC_DCOMP", "smc.disturbance_compensation", 0, 1, "",
+          "SMC share kappa of the estimated mismatch force compensated (eq. C1); 0 off"),
+    _real("SMC_LPF", "smc.feedback_lowpass_s", 0, 10, "s",
+          "SMC feedback low-pass time constant tau (eq. C3); 0 off"),
+    # -- ASMC, eqs. (9)-(17)
+    _real("ASMC_LAMBDA", "asmc.lambda_per_s", 0.001, 100, "1/s",
+          "ASMC sliding-surface slope lambda; must be < ASMC_ALPHA (eq. 15)"),
+    _real("ASMC_ETA", "asmc.eta", 0.0001, 1000, "N/(m/s)", "ASMC eta of eq. (14), added to both gains"),
+    _real("ASMC_MU1", "asmc.mu_1", 0, 10000, "N/(m/s)", "ASMC mu_1 of eq. (14), fixed part of k1"),
+    _real("ASMC_MU2", "asmc.mu_2", 0, 1000, "N/(m/s^2)",
+          "ASMC mu_2 of eq. (14), fixed part of k2; keep k2 below the mass"),
+    _real("ASMC_TH1_0", "asmc.theta_1_initial", 0, 10000, "N/(m/s)",
+          "ASMC theta_1(0); must be < ASMC_THMAX"),
+    _real("ASMC_TH2_0", "asmc.theta_2_initial", 0, 10000, "N/(m/s^2)",
+          "ASMC theta_2(0); must be < ASMC_THMAX"),
+    _real("ASMC_F", "asmc.adaptation_rate", 0, 1000, "", "ASMC adaptation rate f of eq. (16)"),
+    _real("ASMC_ALPHA", "asmc.alpha_per_s", 0.001, 100, "1/s",
+          "ASMC alpha of eq. (17); must be > ASMC_LAMBDA (eq. 15)"),
+    _enum("ASMC_ADAPT", "asmc.adaptation", ("paper", "robust"),
+          "ASMC adaptive law: eq. (16) as printed, or bounded (dead-zone, leakage, projection)"),
+    _real("ASMC_DZ", "asmc.deadzone_m_s2", 0, 100, "m/s^2", "ASMC robust law: dead-zone on abs(e~)"),
+    _real("ASMC_LEAK", "asmc.leakage_per_s", 0, 100, "1/s",
+          "ASMC robust law: sigma-modification towards theta(0)"),
+    _real("ASMC_THMAX", "asmc.theta_max", 0.0001, 10000, "",
+          "ASMC robust law: projection bound on theta_i; must exceed theta(0)"),
+    _real("ASMC_DCOMP", "asmc.disturbance_compensation", 0, 1, "",
+          "ASMC share kappa of the estimated mismatch force compensated (eq. C1); 0 off"),
+    _real("ASMC_LPF", "asmc.feedback_lowpass_s", 0, 10, "s",
+          "ASMC feedback low-pass time constant tau (eq. C3); 0 off"),
+    # -- PID cascade (ArduSub-like)
+    _real("PID_KP_Z", "pid.kp_depth_per_s", 0, 100, "1/s", "PID depth P: depth error to rate target"),
+    _real("PID_KP_VZ", "pid.kp_rate_per_s", 0, 100, "1/s", "PID rate P: rate error to acceleration"),
+    _real("PID_KI_VZ", "pid.ki_rate_per_s2", 0, 100, "1/s^2", "PID rate I"),
+    _real("PID_KD_VZ", "pid.kd_rate", 0, 100, "", "PID rate D"),
+    _real("PID_D_FLT", "pid.derivative_cutoff_hz", 0.01, 500, "Hz", "PID derivative filter cut-off"),
+    _real("PID_VZ_DN_MAX", "pid.max_descent_rate_m_s", 0.01, 10, "m/s", "PID rate target limit, down"),
+    _real("PID_VZ_UP_MAX", "pid.max_ascent_rate_m_s", 0.01, 10, "m/s", "PID rate target limit, up"),
+    _real("PID_I_MAX", "pid.integrator_limit_n", 0, 10000, "N", "PID integrator clamp"),
+    _bool("PID_DRAG_FF", "pid.drag_feedforward", "PID adds the drag feed-forward c^ z' abs(z')"),
+    # -- estimator
+    _enum("EST_TYPE", "estimator.kind", ("kalman", "none", "eso"),
+          "Depth estimator: Kalman, finite differences, or extended state observer"),
+    _real("EST_R_M", "estimator.measurement_noise_m", 0.00001, 10, "m",
+          "Kalman measurement noise sigma_z (R = sigma_z^2)"),
+    _real("EST_Q", "estimator.jerk_psd_m2_s5", 1e-9, 1000, "m^2/s^5", "Kalman white-jerk PSD q"),
+    _real("EST_P0_VZ", "estimator.initial_rate_sigma_m_s", 0.0001, 100, "m/s",
+          "Kalman initial heave-rate sigma"),
+    _real("EST_P0_AZ", "estimator.initial_accel_sigma_m_s2", 0.0001, 100, "m/s^2",
+          "Kalman initial heave-acceleration sigma"),
+    _real("EST_GATE", "estimator.gate_sigma", 0, 100, "sigma", "Kalman innovation gate: 0 off, else >= 2"),
+    _int("EST_GATE_RST", "estimator.gate_reset_after", 1, 100000, "samples",
+         "Consecutive gated samples before the Kalman filter re-initializes"),
+    _real("EST_RHO", "estimator.water_density_kg_m3", 950, 1100, "kg/m^3",
+          "Water density for pressure to depth (fresh 997, sea 1025)"),
+    _real("EST_P_ATM", "estimator.atmospheric_pa", 50000, 120000, "Pa",
+          "Surface pressure subtracted before pressure to depth"),
+    _real("ESO_BW", "estimator.eso.bandwidth_rad_s", 0.01, 20, "rad/s", "ESO triple-pole bandwidth w_o"),
+    _enum("ESO_SRC", "estimator.eso.source", ("pressure", "kalman"),
+          "ESO corrects on the pressure depth or on the Kalman depth (cascade)"),
+    # -- reference governor
+    _bool("GOV_ENABLE", "governor.enabled", "Thrust-aware reference governor"),
+    _real("GOV_THR_N", "governor.thrust_budget_n", 0.01, 10000, "N",
+          "Governor thrust budget U_gov; at most MOT_THR_LIM when enabled"),
+    _real("GOV_BRAKE", "governor.brake_accel_m_s2", 0.001, 10, "m/s^2", "Governor braking deceleration a_b"),
+    _real("GOV_K", "governor.gain_per_s", 0.001, 100, "1/s", "Governor braking-law slope k"),
+    _real("GOV_KV", "governor.rate_gain_per_s", 0.001, 100, "1/s", "Governor velocity-loop gain k_v"),
+    _bool("GOV_REPLAN", "governor.replan_on_saturation", "Governor replans from the estimate when saturated"),
+    # -- trajectory generator
+    _real("TRAJ_VZ_DN", "trajectory.max_descent_rate_m_s", 0.001, 10, "m/s", "Setpoint descent-rate limit"),
+    _real("TRAJ_VZ_UP", "trajectory.max_ascent_rate_m_s", 0.001, 10, "m/s", "Setpoint ascent-rate limit"),
+    _real("TRAJ_ACC", "trajectory.max_accel_m_s2", 0.001, 10, "m/s^2", "Setpoint acceleration limit"),
+    _enum("TRAJ_BLEND", "trajectory.blend", ("cosine", "minimum_jerk"), "Setpoint transition shape"),
+    # -- failsafes and limits
+    _real("DEPTH_LIMIT", "depth_limit_m", 0.1, 11000, "m",
+          "Deepest allowed depth: deeper setpoints refused, deeper estimates surface"),
+    _real("FS_SNS_TMO", "failsafe.sensor_timeout_s", 0.02, 60, "s",
+          "Simulated time without a pressure sample before the sensor failsafe"),
+    _enum("FS_SNS_ACT", "failsafe.sensor_action", ("zero_thrust", "surface"), "Sensor failsafe action"),
+    _real("FS_SURF_THR", "failsafe.surface_thrust_n", 0, 1000, "N", "Sensor failsafe SURFACE: upward thrust"),
+    _real("FS_LINK_TMO", "failsafe.link_timeout_s", 0.05, 60, "s",
+          "Wall time without a simulator message before the link counts as lost"),
+    # -- telemetry
+    _real("TLM_FAST_HZ", "fast_hz", 0, 1000, "Hz", "Fast telemetry streams rate; 0 off", target=_T),
+    _real("TLM_STAT_HZ", "sys_status_hz", 0, 100, "Hz", "SYS_STATUS rate; 0 off", target=_T),
+)
+"""The registry; its order is the MAVLink param_index. Append new parameters at the end of a group
+freely (indices are not stable across versions; GCSs address by name)."""
+
+
+def resolve_path(obj: object, path: str) -> Any:
+    """The value at dotted ``path`` inside ``obj``; :class:`AttributeError` when it does not exist."""
+    for part in path.split("."):
+        if not dataclasses.is_dataclass(obj) or part not in {f.name for f in dataclasses.fields(obj)}:
+            raise AttributeError(f"no setting {path!r}")
+        obj = getattr(obj, part)
+    return obj
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class ParamChange:
+    """One accepted change, numbered by :attr:`ParamStore.change_count` after it."""
+
+    name: str
+    old_value: float
+    new_value: float
+    spec: ParamSpec
+    count: int
+
+
+class ParamStore:
+    """The parameter values in force over a base config, with optional JSON persistence.
+
+    ``config`` / ``telemetry`` are the current frozen objects; replace the running components when
+    :attr:`change_count` moves (or from ``on_change``, called once per accepted change, after it is
+    stored and persisted; an exception from it propagates but the change stands).
+
+    With ``persist_path``, values saved there are applied at construction (order-independent:
+    they are applied in whatever order the cross-field rules allow); a file that cannot be read,
+    is not valid JSON of the expected shape, names an unknown parameter or holds a refused value
+    raises :class:`ParamError` naming the path: nothing is ignored silently. A missing file means
+    no overrides. Loading does not count as a change.
+    """
+
+    def __init__(self, config: AutopilotConfig, telemetry: TelemetryRates, persist_path: Path | None = None,
+                 *, specs: Sequence[ParamSpec] = PARAMS,
+                 on_change: Callable[[ParamChange], None] | None = None) -> None:
+        self._specs = {spec.name: spec for spec in specs}
+        if len(self._specs) != len(specs):
+            raise ParamError("registry", "duplicate parameter names")
+        self._names = tuple(self._specs)
+        self._index = {name: i for i, name in enumerate(self._names)}
+        self._base = (config, telemetry)
+        self._current = (config, telemetry)
+        self._base_values = {name: self._read(name, self._base) for name in self._names}
+        self.persist_path = persist_path
+        self.on_change = on_change
+        self.change_count = 0
+        self.last_change: ParamChange | None = None
+        self.loaded: tuple[str, ...] = ()
+        """Names whose values came from the persisted file."""
+        if persist_path is not None:
+            saved = self._load_file(persist_path)
+            try:
+                self._current = self._apply_all(self._current, saved)
+            except ParamError as exc:
+                raise ParamError(str(persist_path), f"saved {exc}") from None
+            self.loaded = tuple(saved)
+
+    # -- queries ----------------------------------------------------------------------------------
+
+    @property
+    def config(self) -> AutopilotConfig:
+        return self._current[0]
+
+    @property
+    def telemetry(self) -> TelemetryRates:
+        return self._current[1]
+
+    def names(self) -> tuple[str, ...]:
+        """All names; position = MAVLink param_index."""
+        return self._names
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._specs
+
+    def spec(self, name: str) -> ParamSpec:
+        try:
+            return self._specs[name]
+        except KeyError:
+            raise ParamError(name, "unknown parameter") from None
+
+    def index(self, name: str) -> int:
+        """MAVLink param_index of ``name``."""
+        self.spec(name)
+        return self._index[name]
+
+    def get(self, name: str) -> float:
+        """Current value as the wire carries it (Enum code, 0/1, integer, or real)."""
+        self.spec(name)
+        return self._read(name, self._current)
+
+    def base_value(self, name: str) -> float:
+        """Value in the base config (the one given at construction)."""
+        self.spec(name)
+        return self._base_values[name]
+
+    def overrides(self) -> dict[str, float]:
+        """Values differing from the base config, in registry order (what is persisted)."""
+        return {name: value for name in self._names
+                if (value := self._read(name, self._current)) != self._base_values[name]}
+
+    # -- changes ----------------------------------------------------------------------------------
+
+    def set(self, name: str, value: float) -> float:
+        """Set ``name`` to ``value``; return the value stored (integers rounded, ranges float32-aware).
+
+        Raises :class:`ParamError` for an unknown name, a non-finite or out-of-range value, a
+        config the dataclass validation refuses, or a failed write of the persisted file; nothing
+        changes then.
+        """
+        return self.set_many({name: value})[name]
+
+    def set_many(self, values: Mapping[str, float]) -> dict[str, float]:
+        """Set several parameters at once, all or nothing, in any order the cross-field rules allow."""
+        old = {name: self.get(name) for name in values}
+        new_state = self._apply_all(self._current, values)
+        stored = {name: self._read(name, new_state) for name in values}
+        changed = [name for name in values if stored[name] != old[name]]
+        if not changed:
+            return stored
+        if self.persist_path is not None:
+            self._write_file(self.persist_path, new_state)
+        self._current = new_state
+        for name in changed:
+            self.change_count += 1
+            self.last_change = ParamChange(name=name, old_value=old[name], new_value=stored[name],
+                                           spec=self._specs[name], count=self.change_count)
+            if self.on_change is not None:
+                self.on_change(self.last_change)
+        return stored
+
+    # -- internals --------------------------------------------------------------------------------
+
+    def _read(self, name: str, state: tuple[AutopilotConfig, TelemetryRates]) -> float:
+        spec = self._specs[name]
+        obj = state[0] if spec.target is ParamTarget.AUTOPILOT else state[1]
+        try:
+            raw = resolve_path(obj, spec.path)
+        except AttributeError:
+            raise ParamError(name, f"no setting {spec.full_path}") from None
+        kind = spec.kind
+        if kind is ParamKind.ENUM and isinstance(raw, enum.Enum) and isinstance(raw.value, str):
+            return float(spec.code_of(raw.value))
+        if kind is ParamKind.BOOL and isinstance(raw, bool):
+            return float(raw)
+        if kind is ParamKind.INT and isinstance(raw, int) and not isinstance(raw, bool):
+            return float(raw)
+        if kind is ParamKind.FLOAT and isinstance(raw, float):
+            return raw
+        raise ParamError(name, f"{spec.full_path} holds {raw!r}, not a {kind.value} setting")
+
+    def _setting(self, spec: ParamSpec, value: float, current: float) -> tuple[float, Any]:
+        """(wire value, config value) for ``value``; range-checked."""
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ParamError(spec.name, f"expected a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ParamError(spec.name, f"{value} is not finite")
+        if spec.kind is ParamKind.FLOAT:
+            if _f32(value) == _f32(current):
+                return current, current
+            base = self._base_values[spec.name]
+            if _f32(value) == _f32(base):
+                value = base
+            if not _f32(spec.min_value) <= _f32(value) <= _f32(spec.max_value):
+                raise ParamError(spec.name, f"{_fmt(value)} outside {spec.range_text()}")
+            value = min(max(value, spec.min_value), spec.max_value)
+            return value, value
+        code = round(value)
+        if spec.kind is ParamKind.ENUM:
+            for c, enum_value in spec.choices:
+                if c == code:
+                    return float(code), enum_value
+            raise ParamError(spec.name, f"{_fmt(value)} is not one of {spec.range_text()}")
+        if not spec.min_value <= code <= spec.max_value:
+            raise ParamError(spec.name, f"{_fmt(value)} outside {spec.range_text()}")
+        return float(code), (bool(code) if spec.kind is ParamKind.BOOL else code)
+
+    def _apply_one(self, state: tuple[AutopilotConfig, TelemetryRates], name: str,
+                   value: float) -> tuple[AutopilotConfig, TelemetryRates]:
+        spec = self.spec(name)
+        wire, setting = self._setting(spec, value, self._read(name, state))
+        if wire == self._read(name, state):
+            return state
+        config, telemetry = state
+        try:
+            if spec.target is ParamTarget.AUTOPILOT:
+                return replace_path(config, spec.path, setting), telemetry
+            return config, replace_path(telemetry, spec.path, setting)
+        except ConfigError as exc:
+            raise ParamError(name, f"refused by the config: {exc}") from None
+
+    def _apply_all(self, state: tuple[AutopilotConfig, TelemetryRates],
+                   values: Mapping[str, float]) -> tuple[AutopilotConfig, TelemetryRates]:
+        """Apply every value, retrying those a cross-field rule refuses until no progress."""
+        pending = dict(values)
+        for name, value in pending.items():  # fail fast on what no order can fix
+            self._setting(self.spec(name), value, self._read(name, state))
+        while pending:
+            first_error: ParamError | None = None
+            for name, value in list(pending.items()):
+                try:
+                    state = self._apply_one(state, name, value)
+                except ParamError as exc:
+                    first_error = first_error or exc
+                else:
+                    del pending[name]
+            if first_error is not None and len(pending) == len(values) - 0 and pending:
+                pass
+            if first_error is None:
+                break
+            if not _progressed(pending, values, first_error):
+                raise first_error
+            values = dict(pending)
+        return state
+
+    def _load_file(self, path: Path) -> dict[str, float]:
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            return {}
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ParamError(str(path), f"cannot read: {exc}") from None
+        try:
+            doc = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ParamError(str(path), f"not valid JSON: {exc}") from None
+        if not isinstance(doc, dict) or doc.get("version") != PARAM_FILE_VERSION:
+            raise ParamError(str(path), f"expected an object with version {PARAM_FILE_VERSION}")
+        params = doc.get("params")
+        if not isinstance(params, dict):
+            raise ParamError(str(path), "expected a 'params' object")
+        for name, value in params.items():
+            if name not in self._specs:
+                raise ParamError(str(path), f"unknown parameter {name!r}")
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ParamError(str(path), f"{name}: expected a number, got {value!r}")
+        return {name: float(value) for name, value in params.items()}
+
+    def _write_file(self, path: Path, state: tuple[AutopilotConfig, TelemetryRates]) -> None:
+        params = {name: value for name in self._names
+                  if (value := self._read(name, state)) != self._base_values[name]}
+        text = json.dumps({"version": PARAM_FILE_VERSION, "params": params}, indent=2) + "\n"
+        tmp: str | None = None
+        try:
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                fh.write(text)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+            tmp = None
+        except OSError as exc:
+            raise ParamError(str(path), f"cannot write: {exc}") from None
+        finally:
+            if tmp is not None:
+                with _suppress_oserror():
+                    os.unlink(tmp)
+
+
+def _progressed(pending: Mapping[str, float], previous: Mapping[str, float], _error: ParamError) -> bool:
+    return len(pending) < len(previous)
+
+
+class _suppress_oserror:  # noqa: N801 - used as a context manager like contextlib.suppress
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, exc_type: type[BaseException] | None, *_: object) -> bool:
+        return exc_type is not None and issubclass(exc_type, OSError)
