@@ -26,6 +26,7 @@ docs/parameters.md holds :func:`markdown_table`'s output; a test keeps the two e
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import enum
 import json
@@ -34,7 +35,7 @@ import os
 import re
 import struct
 import tempfile
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -490,11 +491,7 @@ class ParamStore:
                     first_error = first_error or exc
                 else:
                     del pending[name]
-            if first_error is not None and len(pending) == len(values) - 0 and pending:
-                pass
-            if first_error is None:
-                break
-            if not _progressed(pending, values, first_error):
+            if first_error is not None and len(pending) == len(values):
                 raise first_error
             values = dict(pending)
         return state
@@ -539,17 +536,99 @@ class ParamStore:
             raise ParamError(str(path), f"cannot write: {exc}") from None
         finally:
             if tmp is not None:
-                with _suppress_oserror():
+                with contextlib.suppress(OSError):
                     os.unlink(tmp)
 
 
-def _progressed(pending: Mapping[str, float], previous: Mapping[str, float], _error: ParamError) -> bool:
-    return len(pending) < len(previous)
+# -- MAVLink parameter protocol -------------------------------------------------------------------
+
+PARAM_MESSAGES = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"})
+"""Message types :func:`handle_param_message` answers; it returns [] for any other."""
+
+STATUSTEXT_MAX_LEN = 50
 
 
-class _suppress_oserror:  # noqa: N801 - used as a context manager like contextlib.suppress
-    def __enter__(self) -> None:
-        return None
+def decode_param_id(raw: str | bytes) -> str:
+    """A received ``param_id`` (char[16], NUL-padded or not) as a str."""
+    text = raw.decode("ascii", errors="replace") if isinstance(raw, bytes | bytearray) else str(raw)
+    return text.split("\0", 1)[0]
 
-    def __exit__(self, exc_type: type[BaseException] | None, *_: object) -> bool:
-        return exc_type is not None and issubclass(exc_type, OSError)
+
+def param_value_msg(store: ParamStore, mav: mavlink.MAVLink, name: str) -> mavlink.MAVLink_param_value_message:
+    """PARAM_VALUE for ``name``: REAL32 (ArduPilot convention), param_count and param_index set."""
+    return mav.param_value_encode(name.encode("ascii"), store.get(name), mavlink.MAV_PARAM_TYPE_REAL32,
+                                  len(store), store.index(name))
+
+
+def is_addressed(msg: Any, system_id: int, component_id: int) -> bool:
+    """Whether ``msg``'s target_system / target_component is us or broadcast (0)."""
+    return (msg.target_system in (0, system_id)) and (msg.target_component in (0, component_id))
+
+
+def handle_param_message(store: ParamStore, mav: mavlink.MAVLink, msg: Any, *, system_id: int,
+                         component_id: int, explain_refusals: bool = True) -> list[Any]:
+    """The messages answering ``msg`` under the MAVLink parameter protocol ([] when none).
+
+    * PARAM_REQUEST_LIST: one PARAM_VALUE per parameter, in index order.
+    * PARAM_REQUEST_READ: PARAM_VALUE for ``param_index`` (or ``param_id`` when the index is -1);
+      an unknown name or index gets no answer (as ArduPilot; the GCS times out).
+    * PARAM_SET: PARAM_VALUE with the value in force afterwards: the stored one when accepted
+      (integers rounded), the old one when refused, plus (``explain_refusals``) a STATUSTEXT
+      warning with the reason. An unknown name gets no answer. ``param_type`` is not checked:
+      ``param_value`` is read as a real (C-cast convention).
+
+    Messages addressed to another system or component (0 = broadcast is accepted) and other
+    message types get no answer.
+    """
+    kind = msg.get_type()
+    if kind not in PARAM_MESSAGES or not is_addressed(msg, system_id, component_id):
+        return []
+    if kind == "PARAM_REQUEST_LIST":
+        return [param_value_msg(store, mav, name) for name in store.names()]
+    if kind == "PARAM_REQUEST_READ":
+        index = int(msg.param_index)
+        if index >= 0:
+            if index >= len(store):
+                return []
+            name = store.names()[index]
+        else:
+            name = decode_param_id(msg.param_id)
+            if name not in store:
+                return []
+        return [param_value_msg(store, mav, name)]
+    name = decode_param_id(msg.param_id)
+    if name not in store:
+        return []
+    try:
+        store.set(name, msg.param_value)
+    except ParamError as exc:
+        replies = [param_value_msg(store, mav, name)]
+        if explain_refusals:
+            text = f"{name} refused: {exc.reason}"[:STATUSTEXT_MAX_LEN]
+            replies.append(mav.statustext_encode(mavlink.MAV_SEVERITY_WARNING, text.encode("ascii", "replace")))
+        return replies
+    return [param_value_msg(store, mav, name)]
+
+
+# -- documentation ---------------------------------------------------------------------------------
+
+
+def markdown_table(specs: Sequence[ParamSpec] = PARAMS, config: AutopilotConfig | None = None,
+                   telemetry: TelemetryRates | None = None) -> str:
+    """The parameter table of docs/parameters.md (defaults from ``config`` / ``telemetry``)."""
+    store = ParamStore(config or AutopilotConfig(), telemetry or TelemetryRates(), specs=specs)
+    lines = ["| index | name | unit | range | default | meaning | config path |",
+             "|---|---|---|---|---|---|---|"]
+    for index, spec in enumerate(specs):
+        value = store.get(spec.name)
+        if spec.kind is ParamKind.ENUM:
+            default = f"{int(value)} {dict(spec.choices)[int(value)]}"
+        elif spec.kind is ParamKind.FLOAT:
+            default = _fmt(value)
+        else:
+            default = str(int(value))
+        meaning = spec.description + (" (applied at restart)" if spec.reboot_required else "")
+        cells = [str(index), f"`{spec.name}`", spec.unit, spec.range_text(), default, meaning,
+                 f"`{spec.full_path}`"]
+        lines.append("| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |")
+    return "\n".join(lines) + "\n"

@@ -10,6 +10,7 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from depthpilot.config import ConfigError
 
@@ -79,13 +80,84 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--soak-s", type=float, default=0.0,
                    help="also fly S seconds of noisy ASMC, paper vs robust adaptation (3600 = 1 h)")
     b.set_defaults(func=_bench)
+    _vehicle_commands(sub)
     return parser
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--sysid", type=int, help="vehicle to talk to (default: the only one found)")
+    p.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help="Zenoh endpoint to connect to (repeatable; default tcp/127.0.0.1:7447)")
+    p.add_argument("--listen", action="append", metavar="ENDPOINT", help="Zenoh endpoint to listen on")
+    p.add_argument("--zenoh-config", type=Path, help="Zenoh json5 configuration file")
+    p.add_argument("--timeout", type=float, default=3.0, help="seconds to find the vehicle (default 3)")
+
+
+def _vehicle_commands(sub: Any) -> None:
+    from ground import commands as c
+
+    v = sub.add_parser("vehicles", help="list the vehicles on the Zenoh network")
+    _common(v)
+    v.set_defaults(func=c.cmd_vehicles)
+    st = sub.add_parser("status", help="live table: mode, armed, depth, setpoint, thrust, mission, link")
+    _common(st)
+    st.add_argument("--once", action="store_true", help="print one table and exit")
+    st.add_argument("--duration", type=float, help="stop after S seconds")
+    st.set_defaults(func=c.cmd_status)
+    for name, arm in (("arm", True), ("disarm", False)):
+        a = sub.add_parser(name, help=f"{name} the vehicle")
+        _common(a)
+        a.set_defaults(func=lambda args, arm=arm: c.cmd_arm(args, arm))
+    for name, mode in (("hold", 1), ("auto", 2)):
+        m = sub.add_parser(name, help=f"switch to {c.MODE_NAMES[mode]}")
+        _common(m)
+        m.set_defaults(func=lambda args, mode=mode, name=name: c.cmd_mode(args, mode, name))
+    g = sub.add_parser("goto", help="guided: go to DEPTH (m, positive down)")
+    _common(g)
+    g.add_argument("depth", type=float)
+    g.set_defaults(func=c.cmd_goto)
+    mi = sub.add_parser("mission", help="upload, download, start, clear the depth mission")
+    msub = mi.add_subparsers(dest="mission_cmd", required=True)
+    for name, help_text in (("upload", "upload FILE (TOML depth mission or QGC WPL 110)"),
+                            ("download", "download to FILE (QGC WPL) or print"),
+                            ("start", "start the mission (AUTO)"), ("clear", "clear the mission")):
+        sp = msub.add_parser(name, help=help_text)
+        _common(sp)
+        if name == "upload":
+            sp.add_argument("file")
+        elif name == "download":
+            sp.add_argument("file", nargs="?")
+        sp.set_defaults(func=c.cmd_mission)
+    pa = sub.add_parser("param", help="list, get, set parameters")
+    psub = pa.add_subparsers(dest="param_cmd", required=True)
+    pl = psub.add_parser("list")
+    _common(pl)
+    pg = psub.add_parser("get")
+    _common(pg)
+    pg.add_argument("name")
+    ps = psub.add_parser("set")
+    _common(ps)
+    ps.add_argument("name")
+    ps.add_argument("value")
+    for sp in (pl, pg, ps):
+        sp.set_defaults(func=c.cmd_param)
+    lg = sub.add_parser("log", help="record every frame to FILE.tlog")
+    _common(lg)
+    lg.add_argument("file")
+    lg.add_argument("--duration", type=float, help="stop after S seconds (default: Ctrl-C)")
+    lg.set_defaults(func=c.cmd_log)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from depthpilot.zenoh_link import ZenohLinkError
+    from ground.vehicle import GroundError
+
     try:
         return int(args.func(args))
+    except (GroundError, ZenohLinkError) as exc:
+        print(f"depthpilot-ground: {exc}", file=sys.stderr)
+        return 1
     except ConfigError as exc:
         print(f"depthpilot-ground: {exc}", file=sys.stderr)
         return 1

@@ -1,0 +1,109 @@
+"""The ground station's handle on one vehicle over Zenoh: discovery, commands, waiting on replies."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+from depthpilot.link import mavlink
+from depthpilot.wire import AUTOPILOT_COMPID, GROUND_SYSID
+from depthpilot.zenoh_link import ZenohGroundEndpoint, ZenohOptions, open_session
+
+GROUND_COMPID = 190  # MAV_COMP_ID_MISSIONPLANNER
+
+
+class GroundError(RuntimeError):
+    """A ground operation failed; the message is one line for the CLI."""
+
+
+def result_name(result: int) -> str:
+    entry = mavlink.enums["MAV_RESULT"].get(result)
+    return entry.name if entry is not None else str(result)
+
+
+def discover(options: ZenohOptions, timeout_s: float = 1.0) -> list[int]:
+    """Sysids of the vehicles whose liveliness tokens are visible."""
+    session = open_session(options)
+    try:
+        link = ZenohGroundEndpoint(options, sysid=None, src_sysid=GROUND_SYSID, src_compid=GROUND_COMPID,
+                                   session=session)
+        found = link.vehicles(timeout_s)
+        link.close()
+        return found
+    finally:
+        session.close()
+
+
+class VehicleClient:
+    """Commands and replies for vehicle ``sysid`` (see docs/protocol.md)."""
+
+    def __init__(self, options: ZenohOptions, sysid: int | None, *, discover_timeout_s: float = 2.0) -> None:
+        self.session = open_session(options)
+        probe = ZenohGroundEndpoint(options, sysid=None, src_sysid=GROUND_SYSID, src_compid=GROUND_COMPID,
+                                    session=self.session)
+        deadline = time.monotonic() + discover_timeout_s
+        found: list[int] = []
+        while True:
+            found = probe.vehicles(0.5)
+            if (sysid is None and found) or (sysid is not None and sysid in found):
+                break
+            if time.monotonic() >= deadline:
+                break
+        probe.close()
+        if sysid is None:
+            if not found:
+                self.session.close()
+                raise GroundError("no vehicle found")
+            if len(found) > 1:
+                self.session.close()
+                raise GroundError(f"several vehicles ({', '.join(map(str, found))}): pick one with --sysid")
+            sysid = found[0]
+        elif sysid not in found:
+            self.session.close()
+            raise GroundError(f"vehicle {sysid} not found")
+        self.sysid = sysid
+        self.link = ZenohGroundEndpoint(options, sysid=sysid, src_sysid=GROUND_SYSID,
+                                        src_compid=GROUND_COMPID, session=self.session)
+        self.mav = self.link.mav
+        self._backlog: list[Any] = []
+
+    # -- link Protocol used by the mission client: send(msg), recv(timeout_s) -> msg | None ------
+
+    def send(self, msg: Any) -> None:
+        self.link.send(msg)
+
+    def recv(self, timeout_s: float) -> Any | None:
+        if not self._backlog:
+            self._backlog.extend(self.link.recv(timeout_s))
+        return self._backlog.pop(0) if self._backlog else None
+
+    def wait_for(self, predicate: Callable[[Any], bool], timeout_s: float) -> Any | None:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            msg = self.recv(min(remaining, 0.1))
+            if msg is not None and predicate(msg):
+                return msg
+
+    def command(self, command: int, *params: float, timeout_s: float = 1.5, retries: int = 3) -> int:
+        """COMMAND_LONG with retries (confirmation field counts them); returns the MAV_RESULT."""
+        p = [*params, *[0.0] * (7 - len(params))]
+        for confirmation in range(retries):
+            self.send(self.mav.command_long_encode(self.sysid, AUTOPILOT_COMPID, command, confirmation, *p))
+            ack = self.wait_for(lambda m: m.get_type() == "COMMAND_ACK" and m.command == command, timeout_s)
+            if ack is not None:
+                return int(ack.result)
+        raise GroundError(f"timeout: no COMMAND_ACK for command {command} after {retries} tries")
+
+    def require(self, command: int, *params: float, what: str) -> None:
+        """Like :meth:`command` but raises GroundError unless ACCEPTED."""
+        result = self.command(command, *params)
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            raise GroundError(f"{what} refused: {result_name(result)}")
+
+    def close(self) -> None:
+        self.link.close()
+        self.session.close()
