@@ -16,10 +16,12 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from autopilot.commands import addressed_to, handle_command_long, handle_position_target
 from autopilot.config import AutopilotConfig
+from autopilot.params import PARAM_MESSAGES, ParamStore, handle_param_message
 from autopilot.supervisor import (
     SEVERITY_WARNING,
     AutopilotStep,
@@ -62,6 +64,8 @@ class AutopilotOptions:
     mode: Mode | None = None
     mission: Mission | None = None
     telemetry: TelemetryRates = field(default_factory=TelemetryRates)
+    params_file: Path | None = None
+    """Where accepted parameter changes persist (None: not persisted)."""
 
 
 class AutopilotApp:
@@ -70,6 +74,9 @@ class AutopilotApp:
     def __init__(self, config: AutopilotConfig, options: AutopilotOptions) -> None:
         self.config = config
         self.options = options
+        self.params = ParamStore(config, options.telemetry, options.params_file)
+        config = self.config = self.params.config  # saved parameters apply from the start
+        self._param_changes = self.params.change_count
         self.core: DepthAutopilot = boot(config, options.mission, arm=options.arm, mode=options.mode)
         self.sim = MavEndpoint(options.sim_url, sysid=options.sysid, compid=AUTOPILOT_COMPID)
         self.links: list[Any] = []
@@ -81,7 +88,7 @@ class AutopilotApp:
             self.links.append(MavEndpoint(options.gcs_url, sysid=options.sysid, compid=AUTOPILOT_COMPID))
         # A message is built once (with this encoder) and packed by each link with its own seq.
         self.mav = self.sim.mav
-        self.telemetry = TelemetryScheduler(self.mav, options.telemetry, config.model.full_thrust_n)
+        self.telemetry = TelemetryScheduler(self.mav, self.params.telemetry, config.model.full_thrust_n)
         self.period_usec = round(1e6 / config.control_rate_hz)
         self.command = 0.0
         self.last_step: AutopilotStep | None = None
@@ -185,10 +192,23 @@ class AutopilotApp:
         if not addressed_to(msg, sysid, compid):
             return
         mtype = msg.get_type()
-        if mtype == "COMMAND_LONG":
+        if mtype in PARAM_MESSAGES:
+            for reply in handle_param_message(self.params, self.mav, msg, system_id=sysid,
+                                              component_id=compid):
+                link.send(reply)
+            if self.params.change_count != self._param_changes:
+                self._param_changes = self.params.change_count
+                self._apply_params()
+        elif mtype == "COMMAND_LONG":
             link.send(handle_command_long(self.core, self.telemetry, self.mav, msg))
         elif mtype == "SET_POSITION_TARGET_LOCAL_NED" and not handle_position_target(self.core, msg):
             self._announce([Event(SEVERITY_WARNING, f"guided depth {msg.z:.2f} m refused"[:50])])
+
+    def _apply_params(self) -> None:
+        """Parameters changed: new settings take effect from the next control step."""
+        self.config = self.params.config
+        self.core.reconfigure(self.config)
+        self.telemetry.set_rates(self.params.telemetry)
 
     def run(self) -> None:
         while not self.stop:

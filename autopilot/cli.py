@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -12,6 +13,7 @@ from autopilot.app import AutopilotApp, AutopilotOptions
 from autopilot.config import AutopilotConfig, autopilot_config_from_toml
 from autopilot.control.base import ControllerKind
 from autopilot.estimator import EstimatorKind
+from autopilot.params import ParamError
 from autopilot.supervisor import Mission, Mode
 from depthpilot.config import ConfigError
 from depthpilot.link import LinkError
@@ -37,6 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Zenoh endpoint to connect to, e.g. a router tcp/10.0.0.2:7447 (repeatable)")
     p.add_argument("--zenoh-config", type=Path, help="Zenoh json5 configuration file")
     p.add_argument("--no-zenoh", action="store_true", help="no Zenoh session (plain --gcs only)")
+    p.add_argument("--params-file", type=Path,
+                   help="where parameter changes persist (default: $XDG_STATE_HOME/depthpilot/"
+                        "params-<sysid>.json, i.e. ~/.local/state/...); 'none' to not persist")
     p.add_argument("--sysid", type=int, default=VEHICLE_SYSID_DEFAULT)
     p.add_argument("--controller", choices=[k.value for k in ControllerKind])
     p.add_argument("--estimator", choices=[k.value for k in EstimatorKind])
@@ -46,6 +51,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mission-duration", type=float, default=60.0,
                    help="length of the 'paper' mission (s)")
     return p
+
+
+def params_path(arg: Path | None, sysid: int) -> Path | None:
+    """The parameter file: ``--params-file``, or the per-user state directory."""
+    if arg is not None:
+        return None if str(arg).lower() == "none" else arg
+    state = Path(os.environ.get("XDG_STATE_HOME") or Path.home() / ".local" / "state") / "depthpilot"
+    state.mkdir(parents=True, exist_ok=True)
+    return state / f"params-{sysid}.json"
 
 
 def config_from_args(args: argparse.Namespace) -> AutopilotConfig:
@@ -72,9 +86,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         config = config_from_args(args)
         zenoh_opts = None if args.no_zenoh else vehicle_options(args.listen, args.connect, args.zenoh_config)
         options = AutopilotOptions(sim_url=args.sim, gcs_url=args.gcs, sysid=args.sysid,
-                                   arm=args.arm, mode=mode, mission=mission, zenoh=zenoh_opts)
+                                   arm=args.arm, mode=mode, mission=mission, zenoh=zenoh_opts,
+                                   params_file=params_path(args.params_file, args.sysid))
         app = AutopilotApp(config, options)
-    except (ConfigError, LinkError, ZenohLinkError) as exc:
+    except (ConfigError, LinkError, ZenohLinkError, ParamError, OSError) as exc:
         return fail(PROG, str(exc))
 
     def stop() -> None:

@@ -382,8 +382,11 @@ class ParamStore:
 
     def overrides(self) -> dict[str, float]:
         """Values differing from the base config, in registry order (what is persisted)."""
+        return self._overrides(self._current)
+
+    def _overrides(self, state: tuple[AutopilotConfig, TelemetryRates]) -> dict[str, float]:
         return {name: value for name in self._names
-                if (value := self._read(name, self._current)) != self._base_values[name]}
+                if (value := self._read(name, state)) != self._base_values[name]}
 
     # -- changes ----------------------------------------------------------------------------------
 
@@ -407,12 +410,14 @@ class ParamStore:
         if self.persist_path is not None:
             self._write_file(self.persist_path, new_state)
         self._current = new_state
-        for name in changed:
-            self.change_count += 1
-            self.last_change = ParamChange(name=name, old_value=old[name], new_value=stored[name],
-                                           spec=self._specs[name], count=self.change_count)
-            if self.on_change is not None:
-                self.on_change(self.last_change)
+        records = [ParamChange(name=name, old_value=old[name], new_value=stored[name],
+                               spec=self._specs[name], count=self.change_count + i)
+                   for i, name in enumerate(changed, start=1)]
+        self.change_count += len(records)
+        self.last_change = records[-1]
+        if self.on_change is not None:
+            for record in records:
+                self.on_change(record)
         return stored
 
     # -- internals --------------------------------------------------------------------------------
@@ -520,9 +525,8 @@ class ParamStore:
         return {name: float(value) for name, value in params.items()}
 
     def _write_file(self, path: Path, state: tuple[AutopilotConfig, TelemetryRates]) -> None:
-        params = {name: value for name in self._names
-                  if (value := self._read(name, state)) != self._base_values[name]}
-        text = json.dumps({"version": PARAM_FILE_VERSION, "params": params}, indent=2) + "\n"
+        doc = {"version": PARAM_FILE_VERSION, "params": self._overrides(state)}
+        text = json.dumps(doc, indent=2) + "\n"
         tmp: str | None = None
         try:
             fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")

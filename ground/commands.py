@@ -204,10 +204,22 @@ def cmd_status(args: argparse.Namespace) -> int:
     return 0
 
 
+def frame_msgid(frame: bytes) -> int | None:
+    """Message id from a raw MAVLink 1/2 header, without decoding."""
+    if len(frame) >= 10 and frame[0] == 0xFD:
+        return frame[7] | frame[8] << 8 | frame[9] << 16
+    if len(frame) >= 6 and frame[0] == 0xFE:
+        return frame[5]
+    return None
+
+
 def record_tlog(options: ZenohOptions, path: Path, *, sysid: int | None, duration_s: float | None,
-                stop: Any = None, live: bool = True) -> dict[str, float]:
+                stop: Any = None, live: bool = True, stop_after: Any = None,
+                ready: Any = None) -> dict[str, float]:
     """Write every frame of vehicle ``sysid`` (all vehicles when None) to ``path`` until
-    ``duration_s`` passes or ``stop()`` is true. Returns frames, rate and frames lost."""
+    ``duration_s`` passes, ``stop()`` is true, or a frame for which ``stop_after(frame)`` holds was
+    written.
+    ``ready()`` is called once subscribed. Returns frames, rate and frames lost."""
     from rich.console import Console
     from rich.live import Live
 
@@ -217,6 +229,8 @@ def record_tlog(options: ZenohOptions, path: Path, *, sysid: int | None, duratio
     link = ZenohGroundEndpoint(options, sysid=sysid, src_sysid=GROUND_SYSID, src_compid=GROUND_COMPID,
                                session=session)
     writer = TlogWriter(path)
+    if ready is not None:
+        ready()
     start = time.monotonic()
     end = start + duration_s if duration_s else float("inf")
 
@@ -230,15 +244,20 @@ def record_tlog(options: ZenohOptions, path: Path, *, sysid: int | None, duratio
     try:
         with Live(line(), console=console, refresh_per_second=4, transient=not live) as status:
             last = 0.0
-            while time.monotonic() < end and not (stop is not None and stop()):
+            finished = False
+            while not finished and time.monotonic() < end and not (stop is not None and stop()):
                 for _, frame in link.samples(0.05):
                     writer.write(frame)
+                    if stop_after is not None and stop_after(frame):
+                        finished = True
+                        break
                 now = time.monotonic()
                 if now - last > 0.25:
                     status.update(line())
                     last = now
-            for _, frame in link.samples(0.0):
-                writer.write(frame)
+            if not finished:
+                for _, frame in link.samples(0.0):
+                    writer.write(frame)
     except KeyboardInterrupt:
         pass
     finally:

@@ -13,6 +13,7 @@ import os
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -48,6 +49,8 @@ class StackConfig:
     monitor_port: int | None = None
     zenoh_port: int | None = None
     """Autopilot listens for Zenoh on tcp/127.0.0.1:<port>; None: no Zenoh session."""
+    params_file: Path | None = None
+    """Autopilot parameter file; None: a fresh one in a temporary directory."""
     transport: str = "udp"
     """``udp`` (default) or ``tcp`` for the simulator link."""
     sitl_args: Sequence[str] = ()
@@ -62,6 +65,8 @@ class Stack:
         self.config = config
         self.sitl: subprocess.Popen[str] | None = None
         self.autopilot: subprocess.Popen[str] | None = None
+        self._tmp = tempfile.TemporaryDirectory(prefix="depthpilot-stack-")
+        self.params_file = config.params_file or Path(self._tmp.name) / "params.json"
 
     def __enter__(self) -> Stack:
         return self
@@ -85,6 +90,7 @@ class Stack:
         args = ["--sim", f"{scheme}:127.0.0.1:{self.config.sim_port}"]
         if self.config.gcs_port is not None:
             args += ["--gcs", f"udpout:127.0.0.1:{self.config.gcs_port}"]
+        args += ["--params-file", str(self.params_file)]
         if self.config.zenoh_port is not None:
             args += ["--listen", f"tcp/127.0.0.1:{self.config.zenoh_port}"]
         else:
@@ -149,6 +155,7 @@ class Stack:
                     if stream is not None:
                         with contextlib.suppress(OSError):
                             stream.close()
+        self._tmp.cleanup()
 
 
 def wait_until(predicate: Any, timeout_s: float, poll_s: float = 0.01) -> bool:

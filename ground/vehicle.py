@@ -22,13 +22,23 @@ def result_name(result: int) -> str:
     return entry.name if entry is not None else str(result)
 
 
-def discover(options: ZenohOptions, timeout_s: float = 1.0) -> list[int]:
-    """Sysids of the vehicles whose liveliness tokens are visible."""
+def discover(options: ZenohOptions, timeout_s: float = 1.0, settle_s: float = 0.3) -> list[int]:
+    """Sysids of the vehicles whose liveliness tokens are visible.
+
+    Asks again until something answers or ``timeout_s`` passes (the session may still be
+    connecting), then once more after ``settle_s`` so that a fleet is seen whole.
+    """
     session = open_session(options)
     try:
         link = ZenohGroundEndpoint(options, sysid=None, src_sysid=GROUND_SYSID, src_compid=GROUND_COMPID,
                                    session=session)
-        found = link.vehicles(timeout_s)
+        deadline = time.monotonic() + timeout_s
+        found = link.vehicles(min(0.5, timeout_s))
+        while not found and time.monotonic() < deadline:
+            found = link.vehicles(min(0.5, max(0.05, deadline - time.monotonic())))
+        if found:
+            time.sleep(settle_s)
+            found = sorted(set(found) | set(link.vehicles(0.5)))
         link.close()
         return found
     finally:

@@ -10,6 +10,7 @@ import typing
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from autopilot.config import AutopilotConfig, autopilot_config_from_toml
@@ -40,7 +41,7 @@ def make_store(path: Path | None = None, **kwargs: Any) -> ParamStore:
 
 
 def f32(x: float) -> float:
-    return float(__import__("numpy").float32(x))
+    return float(np.float32(x))
 
 
 # -- registry -----------------------------------------------------------------------------------

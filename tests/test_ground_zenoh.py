@@ -1,0 +1,126 @@
+"""Ground station over real Zenoh sessions in separate processes on loopback (free ports)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from depthpilot.link import mavlink
+from depthpilot.zenoh_link import ground_options
+from ground.commands import frame_msgid, record_tlog
+from ground.logread import read_flight
+from ground.stack import Stack, StackConfig, free_tcp_port
+from ground.tlog import SequenceCounter
+from ground.vehicle import GroundError, VehicleClient
+
+PAPER = ("--preset", "paper")
+
+
+def ground(port: int, *args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "ground", *args, "--connect", f"tcp/127.0.0.1:{port}"],
+                          capture_output=True, text=True, timeout=timeout, check=False)
+
+
+@pytest.fixture
+def live_stack() -> tuple[Stack, int]:
+    port = free_tcp_port()
+    cfg = StackConfig(zenoh_port=port, sitl_args=(*PAPER, "--speed", "1"), autopilot_args=PAPER)
+    stack = Stack(cfg)
+    stack.start()
+    yield stack, port
+    stack.close()
+
+
+def test_discovery_arm_ack_and_refusal(live_stack: tuple[Stack, int]) -> None:
+    _stack, port = live_stack
+    found = ground(port, "vehicles")
+    assert found.returncode == 0 and found.stdout.split() == ["1"]
+    # AUTO without a mission is refused with MAV_RESULT_DENIED and changes nothing.
+    vehicle = VehicleClient(ground_options(connect=[f"tcp/127.0.0.1:{port}"]), None)
+    try:
+        deadline = time.monotonic() + 10
+        result = vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        while result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED and time.monotonic() < deadline:
+            result = vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)  # waiting for depth
+        assert result == mavlink.MAV_RESULT_ACCEPTED
+        hb = vehicle.wait_for(lambda m: m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1
+                              and m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 3)
+        assert hb is not None and hb.custom_mode == 1  # DEPTH_HOLD
+        assert vehicle.command(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_DENIED
+        assert vehicle.command(mavlink.MAV_CMD_DO_SET_MODE, 1.0, 42.0) == mavlink.MAV_RESULT_DENIED
+        assert vehicle.command(mavlink.MAV_CMD_NAV_TAKEOFF) == mavlink.MAV_RESULT_UNSUPPORTED
+        hb = vehicle.wait_for(lambda m: m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1, 3)
+        assert hb is not None and hb.custom_mode == 1  # still DEPTH_HOLD
+    finally:
+        vehicle.close()
+    disarm = ground(port, "disarm")
+    assert disarm.returncode == 0, disarm.stderr
+    bad = ground(port, "goto", "5000")
+    assert bad.returncode == 1 and "refused" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_no_vehicle_is_one_line_and_nonzero() -> None:
+    port = free_tcp_port()
+    with pytest.raises(GroundError, match="no vehicle"), subprocess.Popen(
+            [sys.executable, "-c", "import time; time.sleep(30)"]) as idle:  # nothing listens on port
+        try:
+            VehicleClient(ground_options(listen=[f"tcp/127.0.0.1:{port}"]), None, discover_timeout_s=0.5)
+        finally:
+            idle.kill()
+    proc = ground(port, "arm", "--timeout", "0.5")
+    assert proc.returncode == 1 and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_sixty_second_log_has_no_gaps_and_mavlogdump_reads_it(tmp_path: Path) -> None:
+    port = free_tcp_port()
+    path = tmp_path / "run.tlog"
+    cfg = StackConfig(zenoh_port=port, sitl_args=(*PAPER, "--speed", "0", "--duration", "60",
+                                                  "--noise", "0.02"),
+                      autopilot_args=(*PAPER, "--arm", "--mode", "auto", "--mission", "paper"))
+    subscribed, flown = threading.Event(), threading.Event()
+    result: dict = {}
+    with Stack(cfg) as stack:
+        stack.start_autopilot()
+        options = ground_options(connect=[f"tcp/127.0.0.1:{port}"])
+        vehicle = VehicleClient(options, 1, discover_timeout_s=10)
+        logger = threading.Thread(target=lambda: result.update(record_tlog(
+            options, path, sysid=1, duration_s=120, live=False, ready=subscribed.set,
+            stop_after=lambda f: flown.is_set() and frame_msgid(f) == mavlink.MAVLINK_MSG_ID_COMMAND_ACK)))
+        logger.start()
+        assert subscribed.wait(10)
+        # The logger's subscription is declared; a round trip on the vehicle link proves the
+        # route exists before any telemetry that matters is published.
+        assert vehicle.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0.0, 0.0) == mavlink.MAV_RESULT_DENIED
+        stack.start_sitl()
+        summary = stack.wait_sitl(120)
+        flown.set()
+        # Zenoh keeps one publisher's order: once this ACK is logged, everything before it is.
+        vehicle.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0.0, 0.0)
+        vehicle.close()
+        logger.join(60)
+    assert summary["exchanges"] == 5999
+    assert result["lost"] == 0 and result["bad"] == 0
+    flight = read_flight(path)
+    assert flight.time_s.size == 3000  # 50 Hz for 60 s, every row
+    assert np.allclose(np.diff(flight.time_s), 0.02)
+    counter = SequenceCounter()
+    data, offset = path.read_bytes(), 0
+    while offset < len(data):  # walk the records: 8-byte timestamp, then one MAVLink 2 frame
+        frame_len = 12 + data[offset + 9] + (13 if data[offset + 10] & 1 else 0)
+        counter.add(data[offset + 8:offset + 8 + frame_len])
+        offset += 8 + frame_len
+    assert offset == len(data) and counter.frames == result["frames"] and counter.lost == 0
+    dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types",
+                           "LOCAL_POSITION_NED", str(path)], capture_output=True, text=True, timeout=120,
+                          check=False)
+    if dump.returncode != 0:  # older pymavlink: the script only
+        dump = subprocess.run(["mavlogdump.py", "--types", "LOCAL_POSITION_NED", str(path)],
+                              capture_output=True, text=True, timeout=120, check=False)
+    assert dump.returncode == 0, dump.stderr
+    assert len([line for line in dump.stdout.splitlines() if "LOCAL_POSITION_NED" in line]) == 3000
