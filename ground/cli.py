@@ -60,6 +60,26 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _demo(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from ground.demo import run_demo
+
+    console = Console()
+    result = run_demo(Path(args.out), preset=args.preset, controller=args.controller,
+                      mission=Path(args.mission) if args.mission else None,
+                      progress=lambda text: console.print(f"[dim]demo:[/dim] {text}"))
+    table = Table(title=f"demo flight ({args.controller}, preset {args.preset})")
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    for key, value in result.summary.items():
+        table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
+    console.print(table)
+    console.print(f"log: {result.tlog}\nplot: {result.plot}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="depthpilot-ground", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -80,6 +100,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--soak-s", type=float, default=0.0,
                    help="also fly S seconds of noisy ASMC, paper vs robust adaptation (3600 = 1 h)")
     b.set_defaults(func=_bench)
+    d = sub.add_parser("demo", help="SITL + autopilot + ground: fly the demo mission, log, analyse")
+    d.add_argument("--out", default="demo-out", help="output directory (default: demo-out)")
+    d.add_argument("--preset", default="tuned", choices=("paper", "tuned"))
+    d.add_argument("--controller", default="asmc", choices=("smc", "asmc", "pid"))
+    d.add_argument("--mission", help="mission file (TOML or QGC WPL) instead of the demo mission")
+    d.set_defaults(func=_demo)
     _vehicle_commands(sub)
     return parser
 
