@@ -13,6 +13,7 @@ backwards, or the RESET flag) resets the estimator; the mode logic survives it.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass, field
@@ -21,10 +22,13 @@ from typing import Any
 
 from autopilot.commands import addressed_to, handle_command_long, handle_position_target
 from autopilot.config import AutopilotConfig
+from autopilot.mission_items import MissionItem, MissionItemError, MissionResult, items_to_mission
+from autopilot.mission_protocol import MissionServer
 from autopilot.params import PARAM_MESSAGES, ParamStore, handle_param_message
 from autopilot.supervisor import (
     SEVERITY_WARNING,
     AutopilotStep,
+    CommandRefusedError,
     DepthAutopilot,
     Event,
     Failsafe,
@@ -89,6 +93,9 @@ class AutopilotApp:
         # A message is built once (with this encoder) and packed by each link with its own seq.
         self.mav = self.sim.mav
         self.telemetry = TelemetryScheduler(self.mav, self.params.telemetry, config.model.full_thrust_n)
+        self.missions = MissionServer(self.mav, system_id=options.sysid, component_id=AUTOPILOT_COMPID,
+                                      commit=self._commit_mission)
+        self._mission_link: Any = None
         self.period_usec = round(1e6 / config.control_rate_hz)
         self.command = 0.0
         self.last_step: AutopilotStep | None = None
@@ -151,9 +158,12 @@ class AutopilotApp:
             t_usec, controls, base_mode(self.core.mode), HIL_ACTUATOR_LOCKSTEP))
         if step is not None:
             self._announce(step.events)
+            for seq in self.core.reached:
+                self.publish(self.mav.mission_item_reached_encode(seq))
+            self.core.reached.clear()
             if self.links:
                 for out in self.telemetry.messages(t_usec, step, pressure, self._pending_temperature_c,
-                                                   self.sim.bad_frames):
+                                                   self.sim.bad_frames, self.core.mission_seq):
                     self.publish(out)
 
     def _on_sim_message(self, msg: Any) -> None:
@@ -185,6 +195,9 @@ class AutopilotApp:
         for link in self.links:
             for msg in link.poll():
                 self.on_gcs_message(link, msg)
+        if self._mission_link is not None:
+            for reply in self.missions.tick(time.monotonic()):
+                self._mission_link.send(reply)
 
     def on_gcs_message(self, link: Any, msg: Any) -> None:
         """A request from a ground link; replies go back on the same link."""
@@ -192,7 +205,9 @@ class AutopilotApp:
         if not addressed_to(msg, sysid, compid):
             return
         mtype = msg.get_type()
-        if mtype in PARAM_MESSAGES:
+        if mtype.startswith("MISSION_"):
+            self._on_mission_message(link, msg)
+        elif mtype in PARAM_MESSAGES:
             for reply in handle_param_message(self.params, self.mav, msg, system_id=sysid,
                                               component_id=compid):
                 link.send(reply)
@@ -203,6 +218,28 @@ class AutopilotApp:
             link.send(handle_command_long(self.core, self.telemetry, self.mav, msg))
         elif mtype == "SET_POSITION_TARGET_LOCAL_NED" and not handle_position_target(self.core, msg):
             self._announce([Event(SEVERITY_WARNING, f"guided depth {msg.z:.2f} m refused"[:50])])
+
+    def _commit_mission(self, items: tuple[MissionItem, ...]) -> None:
+        """MissionServer callback: validate and install (raises MissionItemError to refuse)."""
+        if not items:
+            self.core.clear_mission()
+            return
+        mission = items_to_mission(items, self.config.depth_limit_m)
+        try:
+            self.core.set_mission(mission)
+        except CommandRefusedError as exc:
+            raise MissionItemError(0, MissionResult.DENIED, str(exc)) from None
+
+    def _on_mission_message(self, link: Any, msg: Any) -> None:
+        before = self.missions.current_seq
+        self._mission_link = link
+        for reply in self.missions.handle(msg, time.monotonic()):
+            link.send(reply)
+        if self.missions.current_seq != before and self.missions.items:
+            # MISSION_SET_CURRENT: AUTO (re)starts from that item.
+            with contextlib.suppress(MissionItemError, CommandRefusedError):
+                self.core.set_mission(items_to_mission(self.missions.items, self.config.depth_limit_m,
+                                                       from_seq=self.missions.current_seq))
 
     def _apply_params(self) -> None:
         """Parameters changed: new settings take effect from the next control step."""

@@ -172,7 +172,9 @@ class KalmanDepthEstimator:
         return self._initialized
 
     def _set_dt(self, dt_s: float) -> None:
-        if dt_s != self._dt_s:
+        # Times arrive as floats (time_usec / 1e6): consecutive differences of a fixed period
+        # differ in the last bits. Rebuilding F and Q for those costs ~70 us a step for nothing.
+        if abs(dt_s - self._dt_s) > 1e-9:
             self.kf.F = transition_matrix(dt_s)
             self.kf.Q = process_noise(dt_s, self.params.jerk_psd_m2_s5)
             self._dt_s = dt_s
@@ -187,6 +189,12 @@ class KalmanDepthEstimator:
 
     def set_thrust(self, thrust_n: float) -> None:
         """Input-blind: ignored."""
+
+    def retune(self, params: EstimatorParams) -> None:
+        """New noise settings (a parameter change), keeping the state and its covariance."""
+        self.params = params
+        self.kf.R = np.array([[params.measurement_noise_m**2]])
+        self._dt_s = -1.0  # rebuild Q at the next step
 
     @property
     def covariance(self) -> np.ndarray:

@@ -265,6 +265,7 @@ def items_to_mission(items: Sequence[MissionItem], depth_limit_m: float, *, from
     items still setting the rate. Raises :class:`MissionItemError` for the first bad item.
     """
     waypoints: list[Waypoint] = []
+    seqs: list[int] = []
     rate_m_s: float | None = None
     for index, item in enumerate(items):
         if item.seq != index:
@@ -292,7 +293,8 @@ def items_to_mission(items: Sequence[MissionItem], depth_limit_m: float, *, from
                                    f"command {_name('MAV_CMD', command)} not supported")
         if index >= from_seq:
             waypoints.append(waypoint)
-    return Mission(waypoints=tuple(waypoints), start_depth_m=None)
+            seqs.append(index)
+    return Mission(waypoints=tuple(waypoints), start_depth_m=None, item_seqs=tuple(seqs))
 
 
 def mission_to_items(mission: Mission) -> list[MissionItem]:

@@ -83,6 +83,12 @@ class Mission:
 
     waypoints: tuple[Waypoint, ...]
     start_depth_m: float | None = None
+    item_seqs: tuple[int, ...] | None = None
+    """Mission item seq of each waypoint (for MISSION_ITEM_REACHED); None: 1, 2, ..."""
+
+    def seq_of(self, index: int) -> int:
+        """The mission item number of waypoint ``index``."""
+        return self.item_seqs[index] if self.item_seqs is not None else index + 1
 
     @classmethod
     def paper(cls, duration_s: float = 60.0) -> Mission:
@@ -137,6 +143,12 @@ class DepthAutopilot:
         self._link_lost = False
         self.estimate: StateEstimate | None = None
         self.mission_started_s: float | None = None
+        self.mission_seq = 0
+        """Current mission item (MISSION_CURRENT): the one being flown to, or the last reached."""
+        self.reached: list[int] = []
+        """Mission items reached since the last step (drained into MISSION_ITEM_REACHED)."""
+        self._next_waypoint = 0
+        self._mission_complete = False
 
     # -- commands (validated now, applied at the next step) ---------------------------------
 
@@ -196,10 +208,53 @@ class DepthAutopilot:
         self._check_mission(mission)
         self.mission = mission
 
+    def clear_mission(self) -> None:
+        """No mission any more; an AUTO flight holds its depth."""
+        self.mission = None
+        self.mission_seq = 0
+        if self.mode is Mode.AUTO:
+            self._pending.append(("mode", Mode.DEPTH_HOLD))
+
     def link_lost(self) -> None:
         """The process layer saw the simulator link silent (wall-clock timeout)."""
         self._link_lost = True
         self._raise_sensor_failsafe("simulator link lost")
+
+    def reconfigure(self, config: AutopilotConfig) -> None:
+        """Apply changed settings live (parameters), from the next step.
+
+        The estimator keeps its state when only its noise settings changed; the controller and
+        the governor are rebuilt when their settings changed (an ASMC restarts from theta(0), a
+        PID from an empty integrator). Trajectory limits apply to the next setpoint or mission.
+        """
+        old, self.config = self.config, config
+        if config.estimator != old.estimator or config.model != old.model:
+            retune = getattr(self._estimator, "retune", None)
+            if (retune is not None and config.estimator.kind is old.estimator.kind
+                    and config.model == old.model):
+                retune(config.estimator)
+            else:
+                self._estimator = make_estimator(config.estimator, config.model)
+        if (config.controller, config.model, config.smc, config.asmc, config.pid) != (
+                old.controller, old.model, old.smc, old.asmc, old.pid):
+            self._controller = make_controller(config)
+        if config.governor != old.governor or config.model != old.model:
+            self._governor = ReferenceGovernor(config.governor, config.model)
+
+    def _track_mission(self, time_s: float) -> None:
+        """MISSION_ITEM_REACHED / MISSION_CURRENT bookkeeping and the 'mission complete' event."""
+        if self.mode is not Mode.AUTO or self.mission is None or self._trajectory is None:
+            return
+        mission, traj = self.mission, self._trajectory
+        while self._next_waypoint < len(mission.waypoints) and time_s >= traj.reached_s(self._next_waypoint):
+            self.reached.append(mission.seq_of(self._next_waypoint))
+            self._next_waypoint += 1
+            if self._next_waypoint < len(mission.waypoints):
+                self.mission_seq = mission.seq_of(self._next_waypoint)
+        if not self._mission_complete and self._next_waypoint == len(mission.waypoints) and (
+                time_s >= traj.end_s):
+            self._mission_complete = True
+            self._events.append(Event(SEVERITY_INFO, "mission complete"))
 
     def drain_events(self) -> list[Event]:
         """Events raised outside :meth:`step` (e.g. by :meth:`link_lost`), once each."""
@@ -261,6 +316,9 @@ class DepthAutopilot:
                     self._events.append(Event(SEVERITY_WARNING, f"mission refused: {exc}"[:50]))
                     return
                 self.mission_started_s = time_s
+                self._next_waypoint = 0
+                self._mission_complete = False
+                self.mission_seq = m.seq_of(0)
                 self._events.append(Event(SEVERITY_INFO, "mission started"))
             elif value is Mode.DEPTH_HOLD or value is Mode.GUIDED:
                 self._hold_here(time_s)
@@ -300,6 +358,7 @@ class DepthAutopilot:
                 break  # boot-time arming waits for the first depth estimate
             self._pending.pop(0)
             self._apply(kind, value, time_s)
+        self._track_mission(time_s)
         # Depth limit.
         if (self.armed and self.estimate is not None and Failsafe.DEPTH_LIMIT not in self.failsafe
                 and self.estimate.depth_m > self.config.depth_limit_m):

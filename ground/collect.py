@@ -30,9 +30,11 @@ class MavCollector:
                 n += 1
         return n
 
-    def wait_for(self, predicate: Callable[[Any], bool], timeout_s: float) -> Any | None:
-        """First message arriving from now on for which ``predicate`` holds, or None on timeout."""
-        start = len(self.messages)
+    def wait_for(self, predicate: Callable[[Any], bool], timeout_s: float, *,
+                 since: int | None = None) -> Any | None:
+        """First message for which ``predicate`` holds among those received from index ``since``
+        (default: from now on), waiting up to ``timeout_s``; None on timeout."""
+        start = len(self.messages) if since is None else since
         deadline = time.monotonic() + timeout_s
         while True:
             for msg in self.messages[start:]:

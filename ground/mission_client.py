@@ -12,8 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 from autopilot.mission_items import MissionItem, MissionItemError, MissionResult, result_name
 from autopilot.mission_protocol import NO_MISSION_TOTAL
@@ -42,27 +41,29 @@ class MissionClientError(RuntimeError):
         self.result = result
 
 
-@dataclass(frozen=True, kw_only=True, slots=True)
-class Target:
-    """The vehicle component addressed (component 0: any component of the system)."""
+class Target(NamedTuple):
+    """The vehicle component addressed (component 0: any component of the system); a plain
+    ``(system_id, component_id)`` tuple is accepted wherever a Target is."""
 
     system_id: int = VEHICLE_SYSID_DEFAULT
     component_id: int = AUTOPILOT_COMPID
 
 
 DEFAULT_TARGET = Target()
+TargetLike = Target | tuple[int, int]
 
 
 class _Session:
-    def __init__(self, link: MissionLink, mav: mavlink.MAVLink, target: Target, timeout_s: float,
+    def __init__(self, link: MissionLink, mav: mavlink.MAVLink, target: TargetLike, timeout_s: float,
                  retries: int, clock: Callable[[], float], what: str) -> None:
+        resolved = Target(*target)
         if not timeout_s > 0:
             raise ValueError("timeout_s must be > 0")
         if retries < 0:
             raise ValueError("retries must be >= 0")
-        self.link, self.mav, self.target = link, mav, target
+        self.link, self.mav, self.target = link, mav, resolved
         self.timeout_s, self.retries, self.clock = timeout_s, retries, clock
-        self.what = f"mission {what} ({target.system_id}:{target.component_id})"
+        self.what = f"mission {what} ({resolved.system_id}:{resolved.component_id})"
         self.last: Any = None
         self.retries_left = retries
         self.deadline_s = 0.0
@@ -111,11 +112,13 @@ class _Session:
                                                    int(MissionResult.OPERATION_CANCELLED), _MISSION))
 
     def refused(self, msg: Any) -> MissionClientError:
+        if msg.type == MissionResult.OPERATION_CANCELLED:
+            return self.fail(f"cancelled by the vehicle: {result_name(msg.type)}", msg.type)
         return self.fail(f"refused: {result_name(msg.type)}", msg.type)
 
 
 def upload(link: MissionLink, mav: mavlink.MAVLink, items: Sequence[MissionItem],
-           target: Target = DEFAULT_TARGET, timeout_s: float = 1.0, retries: int = 5, *,
+           target: TargetLike = DEFAULT_TARGET, timeout_s: float = 1.0, retries: int = 5, *,
            clock: Callable[[], float] = time.monotonic) -> None:
     """Upload ``items`` (seq 0..n-1, item 0 home) as the vehicle's mission; returns once accepted."""
     for i, item in enumerate(items):
@@ -123,7 +126,7 @@ def upload(link: MissionLink, mav: mavlink.MAVLink, items: Sequence[MissionItem]
             raise MissionClientError(f"mission upload: item {i} has seq {item.seq} (must be {i})",
                                      int(MissionResult.INVALID_SEQUENCE))
     s = _Session(link, mav, target, timeout_s, retries, clock, "upload")
-    t = target
+    t = s.target
     s.send(mav.mission_count_encode(t.system_id, t.component_id, len(items), _MISSION))
     last_sent = -1
     try:
@@ -147,12 +150,12 @@ def upload(link: MissionLink, mav: mavlink.MAVLink, items: Sequence[MissionItem]
         raise
 
 
-def download(link: MissionLink, mav: mavlink.MAVLink, target: Target = DEFAULT_TARGET,
+def download(link: MissionLink, mav: mavlink.MAVLink, target: TargetLike = DEFAULT_TARGET,
              timeout_s: float = 1.0, retries: int = 5, *,
              clock: Callable[[], float] = time.monotonic) -> list[MissionItem]:
     """The vehicle's mission items, exactly as last uploaded (home at seq 0)."""
     s = _Session(link, mav, target, timeout_s, retries, clock, "download")
-    t = target
+    t = s.target
     s.send(mav.mission_request_list_encode(t.system_id, t.component_id, _MISSION))
     while True:
         msg = s.next("MISSION_COUNT")
@@ -182,12 +185,12 @@ def download(link: MissionLink, mav: mavlink.MAVLink, target: Target = DEFAULT_T
     return items
 
 
-def clear(link: MissionLink, mav: mavlink.MAVLink, target: Target = DEFAULT_TARGET,
+def clear(link: MissionLink, mav: mavlink.MAVLink, target: TargetLike = DEFAULT_TARGET,
           timeout_s: float = 1.0, retries: int = 5, *,
           clock: Callable[[], float] = time.monotonic) -> None:
     """Clear the vehicle's mission (MISSION_CLEAR_ALL); returns once acknowledged."""
     s = _Session(link, mav, target, timeout_s, retries, clock, "clear")
-    t = target
+    t = s.target
     s.send(mav.mission_clear_all_encode(t.system_id, t.component_id, _MISSION))
     while True:
         msg = s.next("MISSION_ACK")
@@ -197,7 +200,7 @@ def clear(link: MissionLink, mav: mavlink.MAVLink, target: Target = DEFAULT_TARG
             return
 
 
-def set_current(link: MissionLink, mav: mavlink.MAVLink, seq: int, target: Target = DEFAULT_TARGET,
+def set_current(link: MissionLink, mav: mavlink.MAVLink, seq: int, target: TargetLike = DEFAULT_TARGET,
                 timeout_s: float = 1.0, retries: int = 5, *,
                 clock: Callable[[], float] = time.monotonic) -> None:
     """Make item ``seq`` current (MISSION_SET_CURRENT); returns once MISSION_CURRENT reports it.
@@ -206,7 +209,7 @@ def set_current(link: MissionLink, mav: mavlink.MAVLink, seq: int, target: Targe
     refusal (MAV_MISSION_INVALID_SEQUENCE); other mismatches may be stale and are waited out.
     """
     s = _Session(link, mav, target, timeout_s, retries, clock, f"set current {seq}")
-    t = target
+    t = s.target
     s.send(mav.mission_set_current_encode(t.system_id, t.component_id, seq))
     while True:
         msg = s.next("MISSION_CURRENT")

@@ -22,9 +22,10 @@ from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, NoReturn, TextIO
 
-from pymavlink import mavwp
+from pymavlink import mavutil, mavwp
 
 from autopilot.mission_items import (
+    RELATIVE_ALT_FRAMES,
     MissionItem,
     MissionItemError,
     MissionResult,
@@ -37,6 +38,7 @@ from autopilot.mission_items import (
     xy_scale,
 )
 from depthpilot.link import mavlink
+from depthpilot.wire import MAVLINK_DIALECT
 
 WPL_HEADER = "QGC WPL 110"
 
@@ -82,6 +84,13 @@ def _validate(items: Sequence[MissionItem], depth_limit_m: float, line_of: Any, 
 # -- QGC WPL ------------------------------------------------------------------------------------
 
 
+def _mavwp_ready() -> None:
+    """mavwp builds MAVLink 2 messages when MAVLINK20 is set (depthpilot.link sets it), from
+    ``mavutil.mavlink``: reload that as MAVLink 2 if mavutil was imported before the variable was set."""
+    if mavutil.mavlink20() and mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":
+        mavutil.set_dialect(MAVLINK_DIALECT)
+
+
 class _LineError(Exception):
     def __init__(self, line: int, message: str) -> None:
         super().__init__(message)
@@ -109,8 +118,8 @@ class _Loader(mavwp.MAVWPLoader):  # type: ignore[misc]
             reader(self._numbered(file))
         except (mavwp.MAVWPError, ValueError, IndexError) as exc:
             file.close()
-            message = getattr(exc, "message", None) or str(exc)
-            raise _LineError(self._line, f"invalid waypoint line: {message}") from None
+            message = exc.message if isinstance(exc, mavwp.MAVWPError) else f"invalid waypoint line: {exc}"
+            raise _LineError(self._line, message) from None
 
     def _read_waypoints_v110(self, file: TextIO) -> None:
         self._read(super()._read_waypoints_v110, file)
@@ -119,8 +128,9 @@ class _Loader(mavwp.MAVWPLoader):  # type: ignore[misc]
         self._read(super()._read_waypoints_v100, file)
 
 
-def load_wpl(path: str | Path, *, depth_limit_m: float = math.inf) -> list[MissionItem]:
+def load_qgc_wpl(path: str | Path, *, depth_limit_m: float = math.inf) -> list[MissionItem]:
     """Items of a QGC WPL file (parsed by mavwp; the file's seq column is renumbered 0..n-1)."""
+    _mavwp_ready()
     loader = _Loader()
     try:
         loader.load(str(path))
@@ -140,8 +150,9 @@ def load_wpl(path: str | Path, *, depth_limit_m: float = math.inf) -> list[Missi
     return items
 
 
-def save_wpl(path: str | Path, items: Iterable[MissionItem]) -> None:
+def save_qgc_wpl(items: Iterable[MissionItem], path: str | Path) -> None:
     """Write ``items`` as QGC WPL 110 through mavwp (6 decimals: lat/lon to 1e-6 deg)."""
+    _mavwp_ready()
     loader = mavwp.MAVWPLoader()
     for i, item in enumerate(items):
         if item.seq != i:
@@ -156,9 +167,31 @@ def save_wpl(path: str | Path, items: Iterable[MissionItem]) -> None:
         raise MissionFileError(path, None, str(exc)) from None
 
 
+_COMMAND_NAMES = {mavlink.MAV_CMD_NAV_WAYPOINT: "waypoint", mavlink.MAV_CMD_NAV_LOITER_TIME: "loiter",
+                  mavlink.MAV_CMD_DO_CHANGE_SPEED: "speed", mavlink.MAV_CMD_NAV_LAND: "surface"}
+
+
+def describe(item: MissionItem) -> str:
+    """One line for people, e.g. ``2: waypoint depth 5.00 m hold 10.0 s (MAV_FRAME_LOCAL_NED)``."""
+    frame = mavlink.enums["MAV_FRAME"].get(item.frame)
+    frame_name = frame.name if frame is not None else f"frame {item.frame}"
+    if item.seq == 0:
+        return f"0: home ({frame_name})"
+    kind = _COMMAND_NAMES.get(item.command)
+    if kind is None:
+        command = mavlink.enums["MAV_CMD"].get(item.command)
+        return f"{item.seq}: {command.name if command is not None else item.command} (unsupported)"
+    if kind == "speed":
+        return f"{item.seq}: speed {item.param2:g} m/s"
+    if kind == "surface":
+        return f"{item.seq}: surface"
+    depth_m = -item.z if item.frame in RELATIVE_ALT_FRAMES else item.z
+    return f"{item.seq}: {kind} depth {depth_m:.2f} m hold {item.param1:g} s ({frame_name})"
+
+
 # -- TOML ---------------------------------------------------------------------------------------
 
-_ITEM_HEADER = re.compile(r'^\s*\[\[\s*"?mission"?\s*\.\s*"?item"?\s*\]\]', re.MULTILINE)
+_ITEM_HEADER = re.compile(r'^[ \t]*\[\[[ \t]*"?mission"?[ \t]*\.[ \t]*"?item"?[ \t]*\]\]', re.MULTILINE)
 _TOML_POSITION = re.compile(r"\(at line (\d+), column \d+\)")
 _Fail = Callable[[str | None, str], NoReturn]
 
@@ -178,9 +211,10 @@ class _TomlLines:
         end = self.starts[index + 1] if index + 1 < len(self.starts) else len(self.text)
         offset = start
         if key is not None:
-            found = re.compile(rf'^\s*"?{re.escape(key)}"?\s*=', re.MULTILINE).search(self.text, start, end)
+            pattern = re.compile(rf'^[ \t]*"?{re.escape(key)}"?[ \t]*=', re.MULTILINE)
+            found = pattern.search(self.text, start, end)
             if found:
-                offset = found.start() + len(found.group(0)) - len(found.group(0).lstrip())
+                offset = found.start()
         return self.text.count("\n", 0, offset) + 1
 
 
@@ -269,4 +303,4 @@ def load_mission_file(path: str | Path, *, depth_limit_m: float = math.inf) -> l
     """Items of a ``.toml`` depth mission, or of a QGC WPL file (any other name)."""
     if Path(path).suffix.lower() == ".toml":
         return load_toml(path, depth_limit_m=depth_limit_m)
-    return load_wpl(path, depth_limit_m=depth_limit_m)
+    return load_qgc_wpl(path, depth_limit_m=depth_limit_m)

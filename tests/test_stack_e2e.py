@@ -85,8 +85,8 @@ def test_lockstep_matches_in_process_and_is_deterministic(collector: tuple[MavCo
     assert np.array_equal(ctrl, ctrl2, equal_nan=True) and np.array_equal(truth, truth2)
 
 
-def _statustext(col: MavCollector, fragment: str, timeout_s: float) -> object | None:
-    return col.wait_for(lambda m: m.get_type() == "STATUSTEXT" and fragment in m.text, timeout_s)
+def _statustext(col: MavCollector, fragment: str, timeout_s: float, since: int | None = None) -> object | None:
+    return col.wait_for(lambda m: m.get_type() == "STATUSTEXT" and fragment in m.text, timeout_s, since=since)
 
 
 def test_killing_sitl_triggers_failsafe_within_1s_and_restart_recovers(
@@ -105,9 +105,10 @@ def test_killing_sitl_triggers_failsafe_within_1s_and_restart_recovers(
         assert col.arrivals[col.messages.index(msg)] - killed < 1.0
         hb = col.wait_for(lambda m: m.get_type() == "HEARTBEAT" and m.system_status == 5, 2.5)  # CRITICAL
         assert hb is not None
+        restart_index = len(col.messages)
         stack.start_sitl()
-        assert _statustext(col, "simulator restarted", 10) is not None
-        assert _statustext(col, "depth sensor back", 5) is not None
+        assert _statustext(col, "simulator restarted", 10, since=restart_index) is not None
+        assert _statustext(col, "depth sensor back", 5, since=restart_index) is not None
         resumed = col.wait_for(lambda m: m.get_type() == "DEBUG_FLOAT_ARRAY" and m.name == "ctrl"
                                and m.time_usec > 200_000 and m.data[14] == 0.0, 10)
         assert resumed is not None  # stepping again, failsafe cleared, flying (depth hold)
