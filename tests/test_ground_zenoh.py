@@ -124,3 +124,60 @@ def test_sixty_second_log_has_no_gaps_and_mavlogdump_reads_it(tmp_path: Path) ->
                               capture_output=True, text=True, timeout=120, check=False)
     assert dump.returncode == 0, dump.stderr
     assert len([line for line in dump.stdout.splitlines() if "LOCAL_POSITION_NED" in line]) == 3000
+
+
+def _cli_ok(port: int, *args: str) -> str:
+    proc = ground(port, *args)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
+
+
+def test_mission_round_trip_and_invalid_upload_keeps_the_old_one(
+        live_stack: tuple[Stack, int], tmp_path: Path) -> None:
+    _stack, port = live_stack
+    good = tmp_path / "dive.toml"
+    good.write_text('[mission]\n[[mission.item]]\nkind = "waypoint"\ndepth_m = 3.0\nhold_s = 4.0\n'
+                    '[[mission.item]]\nkind = "speed"\nrate_m_s = 0.2\n'
+                    '[[mission.item]]\nkind = "loiter"\ndepth_m = 1.5\nhold_s = 2.0\n'
+                    '[[mission.item]]\nkind = "surface"\n')
+    _cli_ok(port, "mission", "upload", str(good))
+    out = tmp_path / "back.txt"
+    _cli_ok(port, "mission", "download", str(out))
+    from ground.mission_files import load_mission_file
+
+    assert load_mission_file(out) == load_mission_file(good)  # item by item, home included
+    # Deeper than the 100 m depth limit: refused by the vehicle with MAV_MISSION_DENIED.
+    deep = tmp_path / "deep.txt"
+    deep.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t0\t0\t0\t1\n"
+                    "1\t0\t1\t16\t0\t0\t0\t0\t0\t0\t250.0\t1\n")
+    refused = ground(port, "mission", "upload", str(deep))
+    assert refused.returncode == 1 and "MAV_MISSION_DENIED" in refused.stderr
+    # A bad file never reaches the vehicle: one line with the line number.
+    broken = tmp_path / "broken.toml"
+    broken.write_text('[mission]\n[[mission.item]]\nkind = "waypoint"\ndepth_m = "deep"\n')
+    bad = ground(port, "mission", "upload", str(broken))
+    assert bad.returncode == 1 and "broken.toml:4" in bad.stderr
+    out2 = tmp_path / "still.txt"
+    _cli_ok(port, "mission", "download", str(out2))
+    assert load_mission_file(out2) == load_mission_file(good)
+
+
+def test_param_set_applies_persists_across_restart_and_range_is_enforced(tmp_path: Path) -> None:
+    port = free_tcp_port()
+    cfg = StackConfig(zenoh_port=port, params_file=tmp_path / "params.json",
+                      sitl_args=(*PAPER, "--speed", "1"), autopilot_args=PAPER)
+    with Stack(cfg) as stack:
+        stack.start()
+        assert _cli_ok(port, "param", "set", "SMC_K", "17.5").split() == ["SMC_K", "17.5"]
+        refused = ground(port, "param", "set", "SMC_K", "-3")
+        assert refused.returncode == 1 and "stays 17.5" in refused.stderr
+        cross = ground(port, "param", "set", "ASMC_LAMBDA", "0.9")  # eq. (15): lambda < alpha = 0.8
+        assert cross.returncode == 1
+        unknown = ground(port, "param", "set", "NO_SUCH", "1")
+        assert unknown.returncode == 1
+        listing = _cli_ok(port, "param", "list")
+        assert "SMC_K            17.5" in listing and len(listing.splitlines()) > 40
+        stack.kill_autopilot()
+        stack.start_autopilot()
+        assert _cli_ok(port, "param", "get", "SMC_K").split() == ["SMC_K", "17.5"]
+        assert _cli_ok(port, "param", "get", "ASMC_LAMBDA").split() == ["ASMC_LAMBDA", "0.6"]
