@@ -83,7 +83,7 @@ class Mission:
 
     waypoints: tuple[Waypoint, ...]
     start_depth_m: float | None = None
-    item_seqs: tuple[int, ...] | None = None
+    item_seqs: tuple[int, ...] | None = field(default=None, compare=False)
     """Mission item seq of each waypoint (for MISSION_ITEM_REACHED); None: 1, 2, ..."""
 
     def seq_of(self, index: int) -> int:

@@ -7,6 +7,7 @@ import dataclasses
 import pytest
 
 from autopilot.config import AutopilotConfig, FailsafeParams, SensorFailsafeAction
+from autopilot.control.base import ControllerKind
 from autopilot.supervisor import (
     CommandRefusedError,
     DepthAutopilot,
@@ -128,3 +129,36 @@ def test_disarm_is_immediate_zero_thrust() -> None:
     ap.disarm()
     step = ap.step(0.02, _p(1.0))
     assert step.mode is Mode.DISARMED and step.thrust_n == 0.0
+
+
+def test_mission_progress_reached_items_and_completion() -> None:
+    from autopilot.mission_items import home_item, items_to_mission, speed_item, waypoint_item
+
+    items = [home_item(), waypoint_item(1, 1.0, 2.0), speed_item(2, 0.2), waypoint_item(3, 2.0, 1.0)]
+    ap = DepthAutopilot(AutopilotConfig())
+    ap.set_mission(items_to_mission(items, 100.0))
+    ap.step(0.0, _p(0.0))
+    ap.arm()
+    ap.set_mode(Mode.AUTO)
+    reached, texts, seqs = [], [], set()
+    for k in range(1, 3000):
+        step = ap.step(0.01 * k, _p(0.0))
+        reached += ap.reached
+        ap.reached.clear()
+        seqs.add(ap.mission_seq)
+        texts += [e.text for e in step.events]
+    assert reached == [1, 3]  # the DO_CHANGE_SPEED item is not a place to reach
+    assert seqs == {1, 3}
+    assert texts.count("mission complete") == 1
+
+
+def test_reconfigure_applies_new_gains_at_the_next_step() -> None:
+    cfg = dataclasses.replace(AutopilotConfig(), controller=ControllerKind.SMC)
+    ap = DepthAutopilot(cfg)
+    ap.step(0.0, _p(1.0))
+    ap.arm()
+    assert ap.step(0.01, _p(1.0)).output.gain_1 == 13.0
+    ap.reconfigure(dataclasses.replace(cfg, smc=dataclasses.replace(cfg.smc, gain_n=20.0)))
+    out = ap.step(0.02, _p(1.0))
+    assert out.output.gain_1 == 20.0 and out.mode is Mode.DEPTH_HOLD
+    assert out.estimate is not None and out.estimate.depth_m == pytest.approx(1.0, abs=0.01)
