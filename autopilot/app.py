@@ -107,7 +107,7 @@ class AutopilotApp:
         self._link_lost = False
         self._last_heartbeat = -math.inf
         self.steps = 0
-        self._controls = [0.0] * 16
+        self._answer = self.sim.mav.hil_actuator_controls_encode(0, [0.0] * 16, 0, HIL_ACTUATOR_LOCKSTEP)
         self.stop = False
 
     # -- output ----------------------------------------------------------------------------------
@@ -152,10 +152,11 @@ class AutopilotApp:
             self.last_step = step
             self.command = thrust_n_to_wire_control(step.thrust_n, self.config.model.full_thrust_n)
         # Answer first: the simulator is waiting on it (lockstep); telemetry can follow.
-        controls = self._controls
-        controls[HEAVE_CHANNEL] = self.command
-        self.sim.send(self.sim.mav.hil_actuator_controls_encode(
-            t_usec, controls, base_mode(self.core.mode), HIL_ACTUATOR_LOCKSTEP))
+        answer = self._answer  # one object, refilled: packing is the cost that remains
+        answer.time_usec = t_usec
+        answer.controls[HEAVE_CHANNEL] = self.command
+        answer.mode = base_mode(self.core.mode)
+        self.sim.send(answer)
         if step is not None:
             self._announce(step.events)
             for seq in self.core.reached:

@@ -151,6 +151,11 @@ def steady_state_gain(params: EstimatorParams, dt_s: float) -> np.ndarray:
     return (p_prior @ h.T / (h @ p_prior @ h.T + r)[0, 0]).ravel()
 
 
+def _inverse_1x1(matrix: np.ndarray) -> np.ndarray:
+    """Inverse of a 1x1 matrix (the innovation covariance S of a scalar measurement)."""
+    return np.array([[1.0 / matrix[0, 0]]])
+
+
 class KalmanDepthEstimator:
     """filterpy Kalman filter on ``[z, z', z'']`` with innovation gating."""
 
@@ -159,6 +164,9 @@ class KalmanDepthEstimator:
         self.kf = KalmanFilter(dim_x=3, dim_z=1)
         self.kf.H = np.array([[1.0, 0.0, 0.0]])
         self.kf.R = np.array([[params.measurement_noise_m**2]])
+        # filterpy lets the inverse be replaced; S is 1x1 here, and numpy.linalg.inv's general
+        # path is a third of the filter's cost in lockstep.
+        self.kf.inv = _inverse_1x1
         self._dt_s = -1.0
         self._initialized = False
         self.rejected_count = 0

@@ -128,7 +128,8 @@ class MavEndpoint:
                 mav.expected_length = 8
             for msg in msgs:
                 if self._accept(msg):
-                    self.conn.post_message(msg)
+                    # mavutil's post_message bookkeeping (per-type caches, seq statistics) is
+                    # skipped: nothing here uses it, and it costs ~3 us a message in lockstep.
                     yield msg
 
     def close(self) -> None:

@@ -47,7 +47,8 @@ def _paper(args: argparse.Namespace) -> int:
 def _bench(args: argparse.Namespace) -> int:
     from ground.bench import run_core_bench, run_stack_bench
 
-    result = run_core_bench(args.steps) if args.fast else run_stack_bench(args.duration, args.realtime_s)
+    result = (run_core_bench(args.steps) if args.fast
+              else run_stack_bench(args.duration, args.realtime_s, args.preset))
     if args.soak_s > 0:
         from ground.bench import run_adaptation_soak
 
@@ -95,6 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="core only (step cost, in-process speed); default: SITL + autopilot processes")
     b.add_argument("--duration", type=float, default=60.0, help="simulated seconds of the lockstep run")
     b.add_argument("--realtime-s", type=float, default=10.0, help="seconds of the --speed 1 run")
+    b.add_argument("--preset", default="paper", choices=("paper", "tuned"),
+                   help="settings of the flown stack (paper: ASMC + Kalman filter; tuned: + ESO)")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--steps", type=int, default=20_000, help="steps per step-cost sample")
     b.add_argument("--soak-s", type=float, default=0.0,

@@ -107,6 +107,9 @@ class SitlApp:
         self._first = True
         self._last_heartbeat_wall = -math.inf
         self._last_sensor_msg: Any = None
+        # One HIL_SENSOR object, refilled each period (packing is what costs; building it again
+        # each time would add ~5 us to the lockstep critical path).
+        self._sensor_msg = self.link.mav.hil_sensor_encode(0, *([0.0] * 13), 0, 0)
         self._truth_every = max(1, round(config.sensor.rate_hz / options.truth_rate_hz))
         self.stop = False
 
@@ -140,9 +143,9 @@ class SitlApp:
             temperature = sample.temperature_c
         if self._first:
             fields |= HIL_SENSOR_RESET
-        msg = self.link.mav.hil_sensor_encode(
-            t_usec, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, pressure_hpa, 0.0, 0.0,
-            temperature, fields, 0)
+        msg = self._sensor_msg
+        msg.time_usec, msg.abs_pressure, msg.temperature, msg.fields_updated = (
+            t_usec, pressure_hpa, temperature, fields)
         self.link.send(msg)
         self._last_sensor_msg = msg
         return t_usec
