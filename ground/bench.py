@@ -17,7 +17,7 @@ from ground.paper import SCENARIOS, load_preset, run_scenario
 
 def _step_cost_us(kind: ControllerKind, estimator: EstimatorKind, steps: int) -> dict[str, float]:
     config = AutopilotConfig()
-    est = make_estimator(EstimatorParams(kind=estimator))
+    est = make_estimator(EstimatorParams(kind=estimator), config.model)
     ctrl = make_controller(config, kind)
     rng = np.random.default_rng(0)
     pressures = 101_325.0 + 10_052.0 * (0.5 + 0.02 * rng.standard_normal(steps))
@@ -36,7 +36,7 @@ def _step_cost_us(kind: ControllerKind, estimator: EstimatorKind, steps: int) ->
 def run_core_bench(steps: int = 20_000) -> dict[str, Any]:
     """Step cost (us) per estimator + controller pair and in-process RTF for the paper mission."""
     result: dict[str, Any] = {"step_us": {}}
-    for est in (EstimatorKind.KALMAN, EstimatorKind.NONE):
+    for est in EstimatorKind:
         for kind in ControllerKind:
             cost = _step_cost_us(kind, est, steps)
             result["step_us"][f"{est.value}+{kind.value}"] = round(cost["median_us"], 2)
