@@ -81,6 +81,25 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _router(args: argparse.Namespace) -> int:
+    import threading
+
+    from depthpilot.zenoh_link import ZenohOptions, open_session
+
+    listen = args.listen or ["tcp/127.0.0.1:7447"]
+    session = open_session(ZenohOptions(listen=tuple(listen), connect=tuple(args.connect or ()),
+                                        config_file=args.zenoh_config, mode="router"))
+    print(f"zenoh router listening on {', '.join(listen)} (Ctrl-C to stop)", flush=True)
+    stop = threading.Event()
+    try:
+        stop.wait(args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        session.close()
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="depthpilot-ground", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -103,6 +122,13 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--soak-s", type=float, default=0.0,
                    help="also fly S seconds of noisy ASMC, paper vs robust adaptation (3600 = 1 h)")
     b.set_defaults(func=_bench)
+    r = sub.add_parser("router", help="run a Zenoh router (for a fleet, or other machines)")
+    r.add_argument("--listen", action="append", metavar="ENDPOINT",
+                   help="endpoint to listen on (repeatable; default tcp/127.0.0.1:7447)")
+    r.add_argument("--connect", action="append", metavar="ENDPOINT", help="other routers")
+    r.add_argument("--zenoh-config", type=Path, help="Zenoh json5 configuration file")
+    r.add_argument("--duration", type=float, help="stop after S seconds (default: Ctrl-C)")
+    r.set_defaults(func=_router)
     d = sub.add_parser("demo", help="SITL + autopilot + ground: fly the demo mission, log, analyse")
     d.add_argument("--out", default="demo-out", help="output directory (default: demo-out)")
     d.add_argument("--preset", default="tuned", choices=("paper", "tuned"))

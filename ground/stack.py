@@ -48,7 +48,9 @@ class StackConfig:
     gcs_port: int | None = None
     monitor_port: int | None = None
     zenoh_port: int | None = None
-    """Autopilot listens for Zenoh on tcp/127.0.0.1:<port>; None: no Zenoh session."""
+    """Autopilot listens for Zenoh on tcp/127.0.0.1:<port>."""
+    zenoh_connect: str | None = None
+    """Autopilot connects to this Zenoh endpoint (a router). Neither set: no Zenoh session."""
     params_file: Path | None = None
     """Autopilot parameter file; None: a fresh one in a temporary directory."""
     transport: str = "udp"
@@ -93,7 +95,9 @@ class Stack:
         args += ["--params-file", str(self.params_file)]
         if self.config.zenoh_port is not None:
             args += ["--listen", f"tcp/127.0.0.1:{self.config.zenoh_port}"]
-        else:
+        if self.config.zenoh_connect is not None:
+            args += ["--connect", self.config.zenoh_connect]
+        if self.config.zenoh_port is None and self.config.zenoh_connect is None:
             args += ["--no-zenoh"]
         self.autopilot = self._spawn("autopilot", [*args, *self.config.autopilot_args], "autopilot")
 

@@ -17,7 +17,7 @@ from ground.commands import frame_msgid, record_tlog
 from ground.logread import read_flight
 from ground.stack import Stack, StackConfig, free_tcp_port
 from ground.tlog import SequenceCounter
-from ground.vehicle import GroundError, VehicleClient
+from ground.vehicle import GroundError, VehicleClient, discover
 
 PAPER = ("--preset", "paper")
 
@@ -33,8 +33,17 @@ def live_stack() -> tuple[Stack, int]:
     cfg = StackConfig(zenoh_port=port, sitl_args=(*PAPER, "--speed", "1"), autopilot_args=PAPER)
     stack = Stack(cfg)
     stack.start()
+    _wait_for_vehicle(port)
     yield stack, port
     stack.close()
+
+
+def _wait_for_vehicle(port: int, sysid: int = 1, timeout_s: float = 30.0) -> None:
+    """Block until vehicle ``sysid`` holds its liveliness token (the process has started)."""
+    options = ground_options(connect=[f"tcp/127.0.0.1:{port}"])
+    deadline = time.monotonic() + timeout_s
+    while sysid not in discover(options, timeout_s=1.0, settle_s=0.0):
+        assert time.monotonic() < deadline, f"vehicle {sysid} did not come up"
 
 
 def test_discovery_arm_ack_and_refusal(live_stack: tuple[Stack, int]) -> None:
@@ -165,10 +174,23 @@ def test_mission_round_trip_and_invalid_upload_keeps_the_old_one(
 def test_param_set_applies_persists_across_restart_and_range_is_enforced(tmp_path: Path) -> None:
     port = free_tcp_port()
     cfg = StackConfig(zenoh_port=port, params_file=tmp_path / "params.json",
-                      sitl_args=(*PAPER, "--speed", "1"), autopilot_args=PAPER)
+                      sitl_args=(*PAPER, "--speed", "1"), autopilot_args=(*PAPER, "--controller", "smc"))
     with Stack(cfg) as stack:
         stack.start()
-        assert _cli_ok(port, "param", "set", "SMC_K", "17.5").split() == ["SMC_K", "17.5"]
+        _wait_for_vehicle(port)
+        vehicle = VehicleClient(ground_options(connect=[f"tcp/127.0.0.1:{port}"]), 1, discover_timeout_s=10)
+        try:
+            deadline = time.monotonic() + 10
+            while (vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) != mavlink.MAV_RESULT_ACCEPTED
+                   and time.monotonic() < deadline):
+                pass
+            assert _cli_ok(port, "param", "set", "SMC_K", "17.5").split() == ["SMC_K", "17.5"]
+            # Live: the flying controller's gain in the 'ctrl' telemetry changes.
+            applied = vehicle.wait_for(lambda m: m.get_type() == "DEBUG_FLOAT_ARRAY" and m.name == "ctrl"
+                                       and m.data[3] == 17.5, 5)
+            assert applied is not None
+        finally:
+            vehicle.close()
         refused = ground(port, "param", "set", "SMC_K", "-3")
         assert refused.returncode == 1 and "stays 17.5" in refused.stderr
         cross = ground(port, "param", "set", "ASMC_LAMBDA", "0.9")  # eq. (15): lambda < alpha = 0.8
@@ -179,5 +201,37 @@ def test_param_set_applies_persists_across_restart_and_range_is_enforced(tmp_pat
         assert "SMC_K            17.5" in listing and len(listing.splitlines()) > 40
         stack.kill_autopilot()
         stack.start_autopilot()
+        _wait_for_vehicle(port)
         assert _cli_ok(port, "param", "get", "SMC_K").split() == ["SMC_K", "17.5"]
         assert _cli_ok(port, "param", "get", "ASMC_LAMBDA").split() == ["ASMC_LAMBDA", "0.6"]
+
+
+def test_fleet_on_a_router_and_sysid_selection(tmp_path: Path) -> None:
+    router_port = free_tcp_port()
+    router = subprocess.Popen([sys.executable, "-m", "ground", "router", "--listen",
+                               f"tcp/127.0.0.1:{router_port}"], stdout=subprocess.PIPE, text=True)
+    stacks = []
+    try:
+        assert router.stdout is not None and "listening" in router.stdout.readline()
+        for sysid in (1, 2):
+            cfg = StackConfig(zenoh_connect=f"tcp/127.0.0.1:{router_port}",
+                              sitl_args=(*PAPER, "--speed", "1"),
+                              autopilot_args=(*PAPER, "--sysid", str(sysid)))
+            stack = Stack(cfg)
+            stacks.append(stack)
+            stack.start()
+        options = ground_options(connect=[f"tcp/127.0.0.1:{router_port}"])
+        deadline = time.monotonic() + 20
+        while discover(options, timeout_s=1.0) != [1, 2] and time.monotonic() < deadline:
+            pass  # both autopilots still starting
+        found = ground(router_port, "vehicles", "--timeout", "10")
+        assert found.returncode == 0 and found.stdout.split() == ["1", "2"]
+        ambiguous = ground(router_port, "arm")
+        assert ambiguous.returncode == 1 and "--sysid" in ambiguous.stderr
+        picked = ground(router_port, "status", "--once", "--sysid", "2")
+        assert picked.returncode == 0 and "vehicle 2" in picked.stdout
+    finally:
+        for stack in stacks:
+            stack.close()
+        router.terminate()
+        router.wait(10)
