@@ -56,7 +56,13 @@ class VehicleClient:
         found: list[int] = []
         while True:
             found = probe.vehicles(0.5)
-            if (sysid is None and found) or (sysid is not None and sysid in found):
+            if sysid is not None and sysid in found:
+                break
+            if sysid is None and found:
+                # A fresh session may hear some tokens before others: ask once more, so that
+                # "several vehicles" is not mistaken for one.
+                time.sleep(0.3)
+                found = sorted(set(found) | set(probe.vehicles(0.5)))
                 break
             if time.monotonic() >= deadline:
                 break
