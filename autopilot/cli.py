@@ -15,6 +15,7 @@ from autopilot.control.base import ControllerKind
 from autopilot.estimator import EstimatorKind
 from autopilot.params import ParamError
 from autopilot.supervisor import Mission, Mode
+from autopilot.telemetry import TelemetryRates
 from depthpilot.config import ConfigError
 from depthpilot.link import LinkError
 from depthpilot.presets import PRESETS, config_document
@@ -48,6 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--arm", action="store_true", help="arm at the first depth estimate")
     p.add_argument("--mode", choices=sorted(MODES), help="mode to enter once armed")
     p.add_argument("--mission", help="mission to load: 'paper' (the paper's trajectory)")
+    p.add_argument("--telemetry-hz", type=float,
+                   help="rate of the fast telemetry streams (default 50 Hz; parameter TLM_FAST_HZ)")
     p.add_argument("--mission-duration", type=float, default=60.0,
                    help="length of the 'paper' mission (s)")
     return p
@@ -87,7 +90,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         zenoh_opts = None if args.no_zenoh else vehicle_options(args.listen, args.connect, args.zenoh_config)
         options = AutopilotOptions(sim_url=args.sim, gcs_url=args.gcs, sysid=args.sysid,
                                    arm=args.arm, mode=mode, mission=mission, zenoh=zenoh_opts,
-                                   params_file=params_path(args.params_file, args.sysid))
+                                   params_file=params_path(args.params_file, args.sysid),
+                                   telemetry=TelemetryRates(fast_hz=args.telemetry_hz)
+                                   if args.telemetry_hz else TelemetryRates())
         app = AutopilotApp(config, options)
     except (ConfigError, LinkError, ZenohLinkError, ParamError, OSError) as exc:
         return fail(PROG, str(exc))

@@ -236,7 +236,9 @@ class KalmanDepthEstimator:
                     self._z[0] = depth_m
                     self.kf.update(self._z)
         x = self.kf.x
-        self._estimate = StateEstimate(float(x[0]), float(x[1]), float(x[2]))
+        p = self.kf.P
+        self._estimate = StateEstimate(float(x[0]), float(x[1]), float(x[2]), 0.0, float(p[0, 0]),
+                                       float(p[1, 1]), float(p[2, 2]))
         return self._estimate
 
 

@@ -19,8 +19,9 @@ CTRL_ARRAY_NAME = b"ctrl"
 CTRL_ARRAY_ID = 2
 CTRL_FIELDS = ("thrust_n", "s", "s_dot", "k1", "k2", "theta1", "theta2", "depth_est_m",
                "rate_est_m_s", "accel_est_m_s2", "depth_ref_m", "rate_ref_m_s", "accel_ref_m_s2",
-               "mode", "failsafe")
-"""DEBUG_FLOAT_ARRAY 'ctrl' data[0..14] (float32); NaN where not flying."""
+               "mode", "failsafe", "var_depth_m2", "var_rate_m2_s2", "var_accel_m2_s4")
+"""DEBUG_FLOAT_ARRAY 'ctrl' data[0..17] (float32); NaN where not flying (variances: NaN without a
+covariance, e.g. the ESO)."""
 
 # POSITION_TARGET_LOCAL_NED type_mask: only z, vz, afz are meaningful.
 _TARGET_MASK = (mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
@@ -185,7 +186,9 @@ class TelemetryScheduler:
                     est.depth_m if est else nan, est.heave_rate_m_s if est else nan,
                     est.heave_accel_m_s2 if est else nan,
                     ref.depth_m if ref else nan, ref.rate_m_s if ref else nan,
-                    ref.accel_m_s2 if ref else nan, float(step.mode.value), float(step.failsafe.value)]
+                    ref.accel_m_s2 if ref else nan, float(step.mode.value), float(step.failsafe.value),
+                    est.var_depth_m2 if est else nan, est.var_rate_m2_s2 if est else nan,
+                    est.var_accel_m2_s4 if est else nan]
             out.append(mav.debug_float_array_encode(time_usec, CTRL_ARRAY_NAME, CTRL_ARRAY_ID,
                                                     data + [0.0] * (58 - len(data))))
         return out

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 
@@ -11,12 +12,17 @@ class StateEstimate:
 
     ``disturbance_accel_m_s2``: the acceleration the controller's nominal model misses (lumped
     mismatch and disturbance, m/s^2), from input-aware estimators (the ESO); 0 from the others.
+    ``var_*``: the estimator's own variance of each state (m^2, m^2/s^2, m^2/s^4), for NEES in
+    log analysis; NaN from estimators that carry no covariance.
     """
 
     depth_m: float
     heave_rate_m_s: float
     heave_accel_m_s2: float
     disturbance_accel_m_s2: float = 0.0
+    var_depth_m2: float = math.nan
+    var_rate_m2_s2: float = math.nan
+    var_accel_m2_s4: float = math.nan
 
 
 @dataclass(frozen=True, slots=True)

@@ -21,20 +21,19 @@ def _paper(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from ground.paper import METRICS_COLUMNS, SCENARIOS, load_preset, run_paper
+    from ground.paper_stack import run_paper_stack
 
-    if not args.fast:
-        print("depthpilot-ground paper: only --fast (in-process) is available in this version",
-              file=sys.stderr)
-        return 2
     preset = load_preset(args.preset)
     out = Path(args.out)
     console = Console(stderr=True)
     count = len(args.only) if args.only else len(SCENARIOS)
     with Progress(console=console, transient=True) as progress:
         task = progress.add_task(f"paper scenarios ({args.preset})", total=count)
-        rows = run_paper(preset, out, plot=not args.no_plots, only=args.only,
-                         progress=lambda s: progress.advance(task))
-    table = Table(title=f"paper scenarios, preset {args.preset} -> {out / 'metrics.csv'}")
+        runner = run_paper if args.fast else run_paper_stack
+        rows = runner(preset, out, plot=not args.no_plots, only=args.only,
+                      progress=lambda s: progress.advance(task))
+    how = "in process" if args.fast else "through the stack"
+    table = Table(title=f"paper scenarios ({how}), preset {args.preset} -> {out / 'metrics.csv'}")
     for col in METRICS_COLUMNS:
         table.add_column(col, justify="right")
     for row in rows:
@@ -104,7 +103,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="depthpilot-ground", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("paper", help="reproduce the paper's scenarios (metrics.csv + figures)")
-    p.add_argument("--fast", action="store_true", help="in process: plant and autopilot core wired directly")
+    p.add_argument("--fast", action="store_true",
+                   help="in process: plant and autopilot core wired directly (default: SITL, autopilot "
+                        "and ground as processes in lockstep, each scenario logged to a tlog)")
     p.add_argument("--out", default="paper-out", help="output directory (default: paper-out)")
     p.add_argument("--preset", default="paper", choices=("paper", "tuned"))
     p.add_argument("--only", nargs="+", metavar="SCENARIO", help="run only these scenario ids (fig1 ... fig10)")

@@ -214,7 +214,9 @@ class SitlApp:
             sim.advance(self.command, sim.ticks_per_sample)
         wall0 = time.perf_counter()
         sim_t0 = sim.time_s
-        while not self.stop and sim.time_s < opts.duration_s - 1e-12:
+        # Exchanges at t = 0 (above), dt, ..., duration: the same instants the in-process runner
+        # records, so both paths can be compared row for row.
+        while not self.stop and sim.time_s <= opts.duration_s + 1e-12:
             now = time.perf_counter()
             self._heartbeat(time.monotonic())
             if opts.speed > 0.0 or not self.autopilot_alive:
@@ -246,6 +248,8 @@ class SitlApp:
                         self._statustext(mavlink.MAV_SEVERITY_NOTICE, "autopilot back: lockstep")
                         wall0, sim_t0 = time.perf_counter(), sim.time_s
                         break
+            if sim.time_s >= opts.duration_s - 1e-12:
+                break
             sim.advance(self.command, sim.ticks_per_sample)
         self.stats.sim_s = sim.time_s - sim_t0
         self.stats.wall_s = time.perf_counter() - wall0

@@ -34,6 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--initial-depth", type=float, help="z(0) in metres, positive down")
     p.add_argument("--noise", type=float, help="sensor noise sigma in metres of water")
     p.add_argument("--monitor", help="extra MAVLink output (mavutil string) copying truth and status")
+    p.add_argument("--truth-rate", type=float, default=50.0,
+                   help="ground-truth messages per simulated second (default 50)")
     p.add_argument("--stats", type=Path, help="write run statistics as JSON at exit")
     p.add_argument("--sysid", type=int, default=VEHICLE_SYSID_DEFAULT)
     p.add_argument("--actuator-timeout", type=float, default=1.0,
@@ -60,11 +62,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.speed < 0 or not math.isfinite(args.speed):
         return fail(PROG, "--speed must be >= 0", 2)
+    if not (0 < args.truth_rate <= 10_000):
+        return fail(PROG, "--truth-rate must be in (0, 10000]", 2)
     try:
         config = config_from_args(args)
         options = SitlOptions(link_url=args.link, speed=args.speed, duration_s=args.duration,
                               actuator_timeout_s=args.actuator_timeout, monitor_url=args.monitor,
-                              stats_path=args.stats, sysid=args.sysid,
+                              stats_path=args.stats, sysid=args.sysid, truth_rate_hz=args.truth_rate,
                               wait_for_autopilot=not args.no_wait)
         app = SitlApp(config, options)
     except (ConfigError, LinkError) as exc:

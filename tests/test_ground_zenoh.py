@@ -113,10 +113,10 @@ def test_sixty_second_log_has_no_gaps_and_mavlogdump_reads_it(tmp_path: Path) ->
         vehicle.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0.0, 0.0)
         vehicle.close()
         logger.join(60)
-    assert summary["exchanges"] == 5999
+    assert summary["exchanges"] == 6000
     assert result["lost"] == 0 and result["bad"] == 0
     flight = read_flight(path)
-    assert flight.time_s.size == 3000  # 50 Hz for 60 s, every row
+    assert flight.time_s.size == 3001  # 50 Hz over [0, 60] s, every row
     assert np.allclose(np.diff(flight.time_s), 0.02)
     counter = SequenceCounter()
     data, offset = path.read_bytes(), 0
@@ -132,7 +132,7 @@ def test_sixty_second_log_has_no_gaps_and_mavlogdump_reads_it(tmp_path: Path) ->
         dump = subprocess.run(["mavlogdump.py", "--types", "LOCAL_POSITION_NED", str(path)],
                               capture_output=True, text=True, timeout=120, check=False)
     assert dump.returncode == 0, dump.stderr
-    assert len([line for line in dump.stdout.splitlines() if "LOCAL_POSITION_NED" in line]) == 3000
+    assert len([line for line in dump.stdout.splitlines() if "LOCAL_POSITION_NED" in line]) == 3001
 
 
 def _cli_ok(port: int, *args: str) -> str:

@@ -63,9 +63,9 @@ def _fly(col: MavCollector, gcs_port: int, duration_s: float, sitl_extra: tuple[
 def test_lockstep_matches_in_process_and_is_deterministic(collector: tuple[MavCollector, int]) -> None:
     col, port = collector
     summary = _fly(col, port, 20.0, ("--initial-depth", "-1", "--noise", "0.02", "--seed", "0"))
-    assert summary["actuator_timeouts"] == 0 and summary["exchanges"] == 1999
+    assert summary["actuator_timeouts"] == 0 and summary["exchanges"] == 2000
     ctrl, truth = _arrays(col)
-    assert ctrl.shape[0] == 1000  # 50 Hz of 20 s
+    assert ctrl.shape[0] == 1001  # 50 Hz over [0, 20] s
     # Reference: the same scenario in process (fig10: ASMC, noise, z0 = -1; seed 0 / 1 as --seed 0).
     preset = load_preset("paper")
     scenario = next(s for s in SCENARIOS if s.name == "fig10")
@@ -194,6 +194,6 @@ def test_tcp_link_works_too(collector: tuple[MavCollector, int]) -> None:
         summary = stack.wait_sitl(60)
         while col.pump(0.3):
             pass
-    assert summary["exchanges"] == 299 and summary["actuator_timeouts"] == 0
+    assert summary["exchanges"] == 300 and summary["actuator_timeouts"] == 0
     ctrl, _ = _arrays(col)
-    assert ctrl.shape[0] == 150 and np.all(np.isfinite(ctrl[:, 1]))
+    assert ctrl.shape[0] == 151 and np.all(np.isfinite(ctrl[:, 1]))

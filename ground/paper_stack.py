@@ -1,0 +1,108 @@
+"""The paper's scenarios through the real stack: SITL, autopilot and ground as processes.
+
+Each scenario starts the autopilot (Zenoh on a free loopback port) and the SITL in lockstep as
+fast as possible, with the scenario's settings passed as flags on top of the preset, records
+every frame to ``DIR/<scenario>.tlog`` over Zenoh, then analyses the log into the same
+``metrics.csv`` row and figure as the in-process run. Telemetry and ground truth run at the
+control rate (100 Hz) so the log holds every control step: ``tests/test_paper_stack.py`` checks
+both paths agree.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from depthpilot.link import mavlink
+from depthpilot.zenoh_link import ground_options
+from ground.commands import frame_msgid, record_tlog
+from ground.inprocess import RunRecord
+from ground.logread import read_flight
+from ground.paper import SCENARIOS, Preset, Scenario, scenario_configs, scenario_metrics, write_metrics_csv
+from ground.stack import Stack, StackConfig, free_tcp_port
+from ground.vehicle import GroundError, VehicleClient
+
+
+def record_from_tlog(path: Path) -> RunRecord:
+    """The in-process record's columns rebuilt from a flight log (NaN where the log has none)."""
+    flight = read_flight(path)
+    c, t = flight.ctrl, flight.truth
+    nan = np.full(flight.time_s.size, math.nan)
+    return RunRecord(
+        time_s=flight.time_s, depth_true_m=t["depth_m"], rate_true_m_s=t["heave_rate_m_s"],
+        accel_true_m_s2=t["heave_accel_m_s2"], depth_measured_m=nan, depth_est_m=c["depth_est_m"],
+        rate_est_m_s=c["rate_est_m_s"], accel_est_m_s2=c["accel_est_m_s2"], depth_ref_m=c["depth_ref_m"],
+        rate_ref_m_s=c["rate_ref_m_s"], accel_ref_m_s2=c["accel_ref_m_s2"], thrust_n=c["thrust_n"], s=c["s"],
+        s_dot=c["s_dot"], gain_1=c["k1"], gain_2=c["k2"], theta_1=c["theta1"], theta_2=c["theta2"],
+        disturbance_n=t["disturbance_n"])
+
+
+def fly_scenario(preset: Preset, scenario: Scenario, tlog: Path, *, duration_s: float | None = None,
+                 timeout_s: float = 600.0) -> RunRecord:
+    """Fly one scenario through the stack, log it to ``tlog``, return the record read back."""
+    sitl, ap = scenario_configs(preset, scenario)
+    duration = preset.scenarios.duration_s if duration_s is None else duration_s
+    port = free_tcp_port()
+    options = ground_options(connect=[f"tcp/127.0.0.1:{port}"])
+    rate = ap.control_rate_hz
+    cfg = StackConfig(
+        zenoh_port=port,
+        sitl_args=("--preset", preset.name, "--speed", "0", "--duration", repr(duration),
+                   "--initial-depth", repr(sitl.initial_depth_m), "--noise", repr(sitl.sensor.noise_depth_m),
+                   "--seed", str(sitl.disturbance.seed), "--truth-rate", repr(rate)),
+        autopilot_args=("--preset", preset.name, "--controller", ap.controller.value, "--estimator",
+                        ap.estimator.kind.value, "--arm", "--mode", "auto", "--mission", "paper",
+                        "--mission-duration", repr(preset.scenarios.duration_s), "--telemetry-hz", repr(rate)))
+    if sitl.sensor.seed != sitl.disturbance.seed + 1:
+        raise GroundError("the stack derives the sensor seed as disturbance seed + 1")
+    subscribed, flown = threading.Event(), threading.Event()
+    result: dict[str, float] = {}
+    ack = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
+    with Stack(cfg) as stack:
+        stack.start_autopilot()
+        vehicle = VehicleClient(options, 1, discover_timeout_s=30)
+        try:
+            logger = threading.Thread(target=lambda: result.update(record_tlog(
+                options, tlog, sysid=1, duration_s=timeout_s, live=False, ready=subscribed.set,
+                stop_after=lambda f: flown.is_set() and frame_msgid(f) == ack)), daemon=True)
+            logger.start()
+            if not subscribed.wait(30):
+                raise GroundError("timeout: the logger did not start")
+            vehicle.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0.0, 0.0)  # the route is up
+            stack.start_sitl()
+            stack.wait_sitl(timeout_s)
+            flown.set()
+            vehicle.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0.0, 0.0)  # flush: logged last
+            logger.join(60)
+        finally:
+            vehicle.close()
+    if result.get("lost", 0):
+        raise GroundError(f"{tlog}: {result['lost']} frames lost in logging")
+    return record_from_tlog(tlog)
+
+
+def run_paper_stack(preset: Preset, out_dir: Path, *, plot: bool = True, only: Iterable[str] | None = None,
+                    progress: Callable[[Scenario], None] | None = None) -> list[dict[str, Any]]:
+    """All (or ``only``) scenarios through the stack: tlogs, metrics.csv and figures in ``out_dir``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    wanted = set(only) if only is not None else None
+    rows = []
+    for scenario in SCENARIOS:
+        if wanted is not None and scenario.name not in wanted:
+            continue
+        record = fly_scenario(preset, scenario, out_dir / f"{scenario.name}_{scenario.controller.value}.tlog")
+        rows.append(scenario_metrics(preset, scenario, record))
+        if plot:
+            from ground.plots import plot_scenario
+
+            plot_scenario(record, scenario.title + f" [{preset.name}, stack]",
+                          out_dir / f"{scenario.name}_{scenario.controller.value}.png")
+        if progress is not None:
+            progress(scenario)
+    write_metrics_csv(rows, out_dir / "metrics.csv")
+    return rows
