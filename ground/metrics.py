@@ -47,6 +47,11 @@ def _finite_pairs(time_s: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, n
     return t[keep], v[keep]
 
 
+def _trapezoid(y: np.ndarray, t: np.ndarray) -> float:
+    # np.trapezoid is numpy >= 2 only; the project supports numpy 1.26.
+    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
+
+
 def nan_rmse(values: np.ndarray) -> float:
     """Root mean square of the finite samples; NaN if there are none."""
     v = np.asarray(values, dtype=float)
@@ -56,13 +61,13 @@ def nan_rmse(values: np.ndarray) -> float:
 def iae(time_s: np.ndarray, error_m: np.ndarray) -> float:
     """Integral of |error| dt (m s), trapezoid over the finite samples; NaN with fewer than 2."""
     t, e = _finite_pairs(time_s, error_m)
-    return float(np.trapezoid(np.abs(e), t)) if t.size >= 2 else math.nan
+    return _trapezoid(np.abs(e), t) if t.size >= 2 else math.nan
 
 
 def ise(time_s: np.ndarray, error_m: np.ndarray) -> float:
     """Integral of error^2 dt (m^2 s), trapezoid over the finite samples; NaN with fewer than 2."""
     t, e = _finite_pairs(time_s, error_m)
-    return float(np.trapezoid(np.square(e), t)) if t.size >= 2 else math.nan
+    return _trapezoid(np.square(e), t) if t.size >= 2 else math.nan
 
 
 def max_abs(values: np.ndarray) -> float:
@@ -107,7 +112,8 @@ def settling_time_s(time_s: np.ndarray, error_m: np.ndarray, t_change_s: float,
 
     The window is ``t_change_s <= t < t_end_s`` (to the end of the data when None), finite samples
     only. 0 if the error never leaves the band; NaN if it is outside at the window's last sample
-    (never settled) or the window is empty.
+    (never settled) or the window is empty. Like any finite-window definition, an error that keeps
+    leaving the band (a limit cycle) "settles" at its last exit before the window's end.
     """
     t, e = _window(time_s, error_m, t_change_s, t_end_s)
     if t.size == 0:
@@ -222,7 +228,7 @@ def high_frequency_power_share(time_s: np.ndarray, signal: np.ndarray, cutoff_hz
     dt = float(np.median(np.diff(t)))
     if not dt > 0:
         return math.nan
-    n = int(math.floor((t[-1] - t[0]) / dt)) + 1
+    n = math.floor((t[-1] - t[0]) / dt + 1e-9) + 1
     if n < 8 or cutoff_hz >= 0.5 / dt:
         return math.nan
     grid = t[0] + dt * np.arange(n)
