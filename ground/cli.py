@@ -123,6 +123,15 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--soak-s", type=float, default=0.0,
                    help="also fly S seconds of noisy ASMC, paper vs robust adaptation (3600 = 1 h)")
     b.set_defaults(func=_bench)
+    an = sub.add_parser("analyze", help="metrics of tlogs (side by side), --json/--csv, --plot DIR")
+    an.add_argument("logs", nargs="+", metavar="LOG.tlog")
+    an.add_argument("--json", action="store_true", help="print the reports as JSON")
+    an.add_argument("--csv", action="store_true", help="print the reports as CSV (one row per log)")
+    an.add_argument("--plot", metavar="DIR", help="write PNG figures to DIR")
+    an.add_argument("--cutoff-hz", type=float, default=1.0,
+                    help="chattering: share of thrust power above this frequency (default 1 Hz)")
+    an.add_argument("--all", action="store_true", help="show every metric in the table")
+    an.set_defaults(func=lambda args: __import__("ground.analyze_cmd", fromlist=["x"]).cmd_analyze(args))
     r = sub.add_parser("router", help="run a Zenoh router (for a fleet, or other machines)")
     r.add_argument("--listen", action="append", metavar="ENDPOINT",
                    help="endpoint to listen on (repeatable; default tcp/127.0.0.1:7447)")

@@ -1,7 +1,7 @@
-"""Read depthpilot telemetry back from a tlog with pymavlink (the demo's quick analysis).
+"""Depthpilot flight rows from a tlog: the 'ctrl' and 'sim_truth' streams joined on time_usec.
 
-Rows come from the float32 DEBUG_FLOAT_ARRAY streams ``ctrl`` (autopilot internals, 50 Hz)
-and ``sim_truth`` (SITL ground truth, forwarded), joined on ``time_usec`` (simulated time).
+Built on :func:`ground.tlog_reader.read_tlog` (vectorized). Rows are keyed by simulated time
+(``time_usec``); where a log holds several runs, the last value for a time wins.
 """
 
 from __future__ import annotations
@@ -10,10 +10,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pymavlink import mavutil
 
 from autopilot.telemetry import CTRL_FIELDS
-from depthpilot.wire import SIM_TRUTH_NAME
+from ground.tlog_reader import read_tlog
 
 TRUTH_FIELDS = ("depth_m", "heave_rate_m_s", "heave_accel_m_s2", "thrust_applied_n", "disturbance_n")
 
@@ -27,26 +26,27 @@ class FlightLog:
     truth: dict[str, np.ndarray]
 
 
+def _last_per_time(t_usec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sorted unique times and the index of the last row with each time."""
+    order = np.argsort(t_usec, kind="stable")
+    t_sorted = t_usec[order]
+    last = np.r_[t_sorted[1:] != t_sorted[:-1], True]
+    return t_sorted[last], order[last]
+
+
 def read_flight(path: Path) -> FlightLog:
-    """Parse ``path`` (tlog) and join the ctrl and truth streams of the (last) simulator run."""
-    conn = mavutil.mavlink_connection(str(path), robust_parsing=True)
-    ctrl_rows: dict[int, list[float]] = {}
-    truth_rows: dict[int, list[float]] = {}
-    truth_name = SIM_TRUTH_NAME.decode()
-    try:
-        while True:
-            msg = conn.recv_match(type="DEBUG_FLOAT_ARRAY")
-            if msg is None:
-                break
-            if msg.name == "ctrl":
-                ctrl_rows[msg.time_usec] = list(msg.data[:len(CTRL_FIELDS)])
-            elif msg.name == truth_name:
-                truth_rows[msg.time_usec] = list(msg.data[:len(TRUTH_FIELDS)])
-    finally:
-        conn.close()
-    times = np.array(sorted(ctrl_rows), dtype=np.int64)
-    ctrl = np.array([ctrl_rows[t] for t in times]).reshape(len(times), len(CTRL_FIELDS))
-    truth = np.array([truth_rows.get(int(t), [np.nan] * len(TRUTH_FIELDS)) for t in times]).reshape(
-        len(times), len(TRUTH_FIELDS))
-    return FlightLog(times / 1e6, {name: ctrl[:, i] for i, name in enumerate(CTRL_FIELDS)},
-                     {name: truth[:, i] for i, name in enumerate(TRUTH_FIELDS)})
+    """Parse ``path`` (tlog) and join its ctrl and truth streams."""
+    data = read_tlog(path, types=("DEBUG_FLOAT_ARRAY",))
+    ctrl, truth = data.streams.get("ctrl", {}), data.streams.get("sim_truth", {})
+    t_ctrl = np.asarray(ctrl.get("time_usec", np.zeros(0)), dtype=np.int64)
+    times, idx = _last_per_time(t_ctrl)
+    ctrl_cols = {name: np.asarray(ctrl[name], dtype=float)[idx] for name in CTRL_FIELDS}
+    truth_cols = {name: np.full(times.size, np.nan) for name in TRUTH_FIELDS}
+    t_truth = np.asarray(truth.get("time_usec", np.zeros(0)), dtype=np.int64)
+    if t_truth.size and times.size:
+        tt, tidx = _last_per_time(t_truth)
+        pos = np.clip(np.searchsorted(tt, times), 0, tt.size - 1)
+        hit = tt[pos] == times
+        for name in TRUTH_FIELDS:
+            truth_cols[name][hit] = np.asarray(truth[name], dtype=float)[tidx[pos[hit]]]
+    return FlightLog(times / 1e6, ctrl_cols, truth_cols)

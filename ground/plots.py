@@ -42,7 +42,8 @@ def _joined(streams: dict, name: str) -> dict:
     if ctrl is None or len(ctrl.get("time_usec", ())) == 0:
         raise ValueError(f"{name}: no 'ctrl' telemetry to plot")
     t_usec = np.asarray(ctrl["time_usec"], dtype=np.int64)
-    out = {"time_s": t_usec / 1e6, **{k: np.asarray(v, dtype=float) for k, v in ctrl.items()}}
+    out = {"time_s": t_usec / 1e6, **{k: np.asarray(v, dtype=float) for k, v in ctrl.items()
+                                      if np.asarray(v).dtype.kind in "fiub"}}
     truth = streams.get("sim_truth")
     for col in ("depth_m", "heave_rate_m_s"):
         values = np.full(t_usec.size, np.nan)

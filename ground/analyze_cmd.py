@@ -1,0 +1,97 @@
+"""``depthpilot-ground analyze LOG.tlog [...]``: metrics, side-by-side table, JSON/CSV, plots."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+from ground.analysis import FlightReport, analyze_flight, compare, to_csv_rows, to_json
+from ground.tlog_reader import TlogError, read_tlog
+from ground.vehicle import GroundError
+
+
+def analyze_logs(paths: list[Path], *, hf_cutoff_hz: float = 1.0, show_progress: bool = True,
+                 plot_dir: Path | None = None) -> list[FlightReport]:
+    """Read and analyse each log (warnings about damage go to stderr, one line each)."""
+    from rich.console import Console
+    from rich.progress import BarColumn, DownloadColumn, Progress, TextColumn, TimeRemainingColumn
+
+    console = Console(stderr=True)
+    reports = []
+    names = [p.stem for p in paths]
+    if len(set(names)) != len(names):
+        names = [str(p) for p in paths]
+    with Progress(TextColumn("{task.description}"), BarColumn(), DownloadColumn(), TimeRemainingColumn(),
+                  console=console, transient=True, disable=not show_progress) as progress:
+        for path, name in zip(paths, names, strict=True):
+            if not path.is_file():
+                raise GroundError(f"{path}: no such file")
+            task = progress.add_task(f"reading {path.name}", total=path.stat().st_size)
+            try:
+                data = read_tlog(path, progress=lambda done, total, task=task: progress.update(
+                    task, completed=done, total=total))
+            except TlogError as exc:
+                raise GroundError(str(exc)) from None
+            for warning in data.warnings:
+                console.print(f"[yellow]warning[/yellow] {path}: {warning}", highlight=False)
+            report = analyze_flight(data.streams, name=name, counts=data.counts, lost_frames=data.lost_frames,
+                                    duration_s=data.duration_s, warnings=data.warnings,
+                                    hf_cutoff_hz=hf_cutoff_hz)
+            reports.append(report)
+            if plot_dir is not None:
+                from ground.plots import plot_log
+
+                try:
+                    plot_log(data.streams, plot_dir, name)
+                except ValueError as exc:
+                    console.print(f"[yellow]warning[/yellow] {exc}")
+    return reports
+
+
+KEY_ROWS = ("error_source", "samples", "sim_duration_s", "rmse_m", "iae_m_s", "ise_m2_s", "max_abs_error_m",
+            "setpoint_changes", "settle_worst_s", "settle_mean_s", "overshoot_worst_m", "thrust_peak_n",
+            "thrust_mean_abs_n", "thrust_impulse_n_s", "thrust_effort_n2_s", "chattering_n_per_s",
+            "thrust_hf_share", "est_depth_rmse_m", "est_rate_rmse_m_s", "nees_mean", "k1_min", "k1_max",
+            "k1_final", "k2_max", "theta1_max", "theta2_max", "mission_items_reached", "failsafe_time_s",
+            "frames_total", "frames_lost", "link_duration_s")
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    paths = [Path(p) for p in args.logs]
+    reports = analyze_logs(paths, hf_cutoff_hz=args.cutoff_hz, show_progress=not (args.json or args.csv),
+                           plot_dir=Path(args.plot) if args.plot else None)
+    if args.json:
+        print(to_json(reports))
+        return 0
+    if args.csv:
+        writer = csv.writer(sys.stdout)
+        for row in to_csv_rows(reports):
+            writer.writerow(row)
+        return 0
+    table = Table(title="flight analysis" + ("" if len(reports) == 1 else " (side by side)"))
+    table.add_column("metric")
+    for report in reports:
+        table.add_column(report.name, justify="right")
+    rows = compare(reports)
+    wanted = KEY_ROWS if not args.all else tuple(row["metric"] for row in rows)
+    by_metric = {row["metric"]: row for row in rows}
+    for metric in wanted:
+        row = by_metric.get(metric)
+        if row is None:
+            continue
+        table.add_row(metric, *(_fmt(row.get(r.name)) for r in reports))
+    Console().print(table)
+    if args.plot:
+        print(f"plots in {args.plot}")
+    return 0
+
+
+def _fmt(value: object) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return "-" if value is None else str(value)
