@@ -14,14 +14,10 @@ from typing import Any
 from autopilot.supervisor import AutopilotStep, Failsafe, Mode
 from depthpilot.config import require
 from depthpilot.link import mavlink
+from depthpilot.wire import CTRL_ARRAY_ID, CTRL_ARRAY_NAME
 
-CTRL_ARRAY_NAME = b"ctrl"
-CTRL_ARRAY_ID = 2
-CTRL_FIELDS = ("thrust_n", "s", "s_dot", "k1", "k2", "theta1", "theta2", "depth_est_m",
-               "rate_est_m_s", "accel_est_m_s2", "depth_ref_m", "rate_ref_m_s", "accel_ref_m_s2",
-               "mode", "failsafe", "var_depth_m2", "var_rate_m2_s2", "var_accel_m2_s4")
-"""DEBUG_FLOAT_ARRAY 'ctrl' data[0..17] (float32); NaN where not flying (variances: NaN without a
-covariance, e.g. the ESO)."""
+# The 'ctrl' DEBUG_FLOAT_ARRAY layout is part of the wire contract (depthpilot/wire.py).
+
 
 # POSITION_TARGET_LOCAL_NED type_mask: only z, vz, afz are meaningful.
 _TARGET_MASK = (mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE

@@ -59,6 +59,17 @@ SIM_TRUTH_NAME = b"sim_truth"
 [depth_m, heave_rate_m_s, heave_accel_m_s2, thrust_applied_n, disturbance_n]. For logs only."""
 SIM_TRUTH_ARRAY_ID = 1
 
+CTRL_ARRAY_NAME = b"ctrl"
+CTRL_ARRAY_ID = 2
+CTRL_FIELDS = ("thrust_n", "s", "s_dot", "k1", "k2", "theta1", "theta2", "depth_est_m",
+               "rate_est_m_s", "accel_est_m_s2", "depth_ref_m", "rate_ref_m_s", "accel_ref_m_s2",
+               "mode", "failsafe", "var_depth_m2", "var_rate_m2_s2", "var_accel_m2_s4")
+"""DEBUG_FLOAT_ARRAY 'ctrl' data[0..17] (float32); NaN where not flying (variances: NaN without a
+covariance, e.g. the ESO)."""
+
+TRUTH_FIELDS = ("depth_m", "heave_rate_m_s", "heave_accel_m_s2", "thrust_applied_n", "disturbance_n")
+"""DEBUG_FLOAT_ARRAY 'sim_truth' data[0..4] (float32), see SIM_TRUTH_NAME."""
+
 M_TO_MM = 1000.0
 M_S_TO_CM_S = 100.0
 MG_PER_M_S2 = 1000.0 / 9.80665

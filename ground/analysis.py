@@ -28,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
+from depthpilot.wire import TRUTH_FIELDS
 from ground import metrics as m
 
-TRUTH_FIELDS = ("depth_m", "heave_rate_m_s", "heave_accel_m_s2", "thrust_applied_n", "disturbance_n")
 GAIN_FIELDS = ("k1", "k2", "theta1", "theta2")
 VARIANCE_FIELDS = ("var_depth_m2", "var_rate_m2_s2", "var_accel_m2_s4")
 DEFAULT_BAND_M = m.CONVERGENCE_BAND_M

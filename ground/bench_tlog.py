@@ -16,9 +16,15 @@ import tempfile
 import time
 from pathlib import Path
 
-from autopilot.telemetry import CTRL_ARRAY_ID, CTRL_ARRAY_NAME
 from depthpilot.link import mavlink
-from depthpilot.wire import AUTOPILOT_COMPID, SIM_TRUTH_ARRAY_ID, SIM_TRUTH_NAME, SITL_COMPID
+from depthpilot.wire import (
+    AUTOPILOT_COMPID,
+    CTRL_ARRAY_ID,
+    CTRL_ARRAY_NAME,
+    SIM_TRUTH_ARRAY_ID,
+    SIM_TRUTH_NAME,
+    SITL_COMPID,
+)
 from ground.tlog_reader import WANTED_TYPES, read_tlog
 
 START_US = 1_750_000_000_000_000

@@ -11,10 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from autopilot.telemetry import CTRL_FIELDS
+from depthpilot.wire import CTRL_FIELDS, TRUTH_FIELDS
 from ground.tlog_reader import read_tlog
-
-TRUTH_FIELDS = ("depth_m", "heave_rate_m_s", "heave_accel_m_s2", "thrust_applied_n", "disturbance_n")
 
 
 @dataclass(frozen=True)

@@ -30,14 +30,11 @@ from typing import Any
 
 import numpy as np
 
-from autopilot.telemetry import CTRL_ARRAY_NAME, CTRL_FIELDS
 from depthpilot.link import mavlink
-from depthpilot.wire import SIM_TRUTH_NAME
+from depthpilot.wire import CTRL_ARRAY_NAME, CTRL_FIELDS, SIM_TRUTH_NAME, TRUTH_FIELDS
 
 __all__ = ["TRUTH_FIELDS", "WANTED_TYPES", "TlogData", "TlogError", "read_tlog"]
 
-TRUTH_FIELDS = ("depth_m", "heave_rate_m_s", "heave_accel_m_s2", "thrust_applied_n", "disturbance_n")
-"""DEBUG_FLOAT_ARRAY 'sim_truth' data[0..4] (depthpilot.wire.SIM_TRUTH_NAME)."""
 
 WANTED_TYPES = ("DEBUG_FLOAT_ARRAY", "LOCAL_POSITION_NED", "POSITION_TARGET_LOCAL_NED",
                 "HIL_STATE_QUATERNION", "SCALED_PRESSURE", "ACTUATOR_OUTPUT_STATUS", "SYS_STATUS",

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from autopilot.telemetry import CTRL_FIELDS
 from autopilot.trajectory import (
     Blend,
     DepthTrajectory,
@@ -18,6 +17,7 @@ from autopilot.trajectory import (
     paper_trajectory,
     transition_time_s,
 )
+from depthpilot.wire import CTRL_FIELDS
 from ground import metrics as m
 from ground.analysis import CORE_COLUMNS, analyze_flight, columns, compare, to_csv_rows, to_json
 

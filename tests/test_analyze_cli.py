@@ -15,9 +15,8 @@ import numpy as np
 import pytest
 
 from autopilot.supervisor import Mission
-from autopilot.telemetry import CTRL_ARRAY_ID, CTRL_ARRAY_NAME, CTRL_FIELDS
 from depthpilot.link import mavlink
-from depthpilot.wire import SIM_TRUTH_ARRAY_ID, SIM_TRUTH_NAME
+from depthpilot.wire import CTRL_ARRAY_ID, CTRL_ARRAY_NAME, CTRL_FIELDS, SIM_TRUTH_ARRAY_ID, SIM_TRUTH_NAME
 from ground.inprocess import RunRecord, run_inprocess
 from ground.metrics import rmse, total_variation_per_s
 from ground.paper import SCENARIOS, load_preset, scenario_configs

@@ -15,8 +15,7 @@ import numpy as np
 import pytest
 
 from autopilot.supervisor import Mission
-from autopilot.telemetry import CTRL_FIELDS
-from depthpilot.wire import SIM_TRUTH_NAME
+from depthpilot.wire import CTRL_FIELDS, SIM_TRUTH_NAME
 from ground.collect import MavCollector
 from ground.inprocess import run_inprocess
 from ground.paper import SCENARIOS, load_preset, scenario_configs

@@ -11,9 +11,8 @@ import numpy as np
 import pytest
 from pymavlink.generator.mavcrc import x25crc
 
-from autopilot.telemetry import CTRL_ARRAY_ID, CTRL_ARRAY_NAME, CTRL_FIELDS
 from depthpilot.link import mavlink
-from depthpilot.wire import SIM_TRUTH_ARRAY_ID, SIM_TRUTH_NAME
+from depthpilot.wire import CTRL_ARRAY_ID, CTRL_ARRAY_NAME, CTRL_FIELDS, SIM_TRUTH_ARRAY_ID, SIM_TRUTH_NAME
 from ground.tlog_reader import _CRC_TABLE, TRUTH_FIELDS, WANTED_TYPES, TlogError, _crc_columns, read_tlog
 
 START_US = 1_760_000_000_000_000
