@@ -143,20 +143,26 @@ def write_metrics_csv(rows: Iterable[Mapping[str, Any]], path: Path) -> None:
 
 def run_paper(preset: Preset, out_dir: Path, *, plot: bool = True,
               progress: Callable[[Scenario], None] | None = None,
-              only: Iterable[str] | None = None) -> list[dict[str, Any]]:
-    """Run the scenarios (all, or those named in ``only``), write metrics.csv and figures."""
+              only: Iterable[str] | None = None,
+              fly: Callable[[Preset, Scenario, Path], RunRecord] | None = None,
+              label: str = "") -> list[dict[str, Any]]:
+    """Run the scenarios (all, or those named in ``only``), write metrics.csv and figures.
+
+    ``fly(preset, scenario, out_dir)`` produces each record: in process by default; the stack
+    runner (ground/paper_stack.py) flies the processes and reads the tlog back.
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     wanted = set(only) if only is not None else None
     rows = []
     for scenario in SCENARIOS:
         if wanted is not None and scenario.name not in wanted:
             continue
-        record = run_scenario(preset, scenario)
+        record = run_scenario(preset, scenario) if fly is None else fly(preset, scenario, out_dir)
         rows.append(scenario_metrics(preset, scenario, record))
         if plot:
             from ground.plots import plot_scenario
 
-            plot_scenario(record, scenario.title + f" [{preset.name}]",
+            plot_scenario(record, scenario.title + f" [{preset.name}{label}]",
                           out_dir / f"{scenario.name}_{scenario.controller.value}.png")
         if progress is not None:
             progress(scenario)

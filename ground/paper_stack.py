@@ -23,7 +23,7 @@ from depthpilot.zenoh_link import ground_options
 from ground.commands import frame_msgid, record_tlog
 from ground.inprocess import RunRecord
 from ground.logread import read_flight
-from ground.paper import SCENARIOS, Preset, Scenario, scenario_configs, scenario_metrics, write_metrics_csv
+from ground.paper import Preset, Scenario, run_paper, scenario_configs
 from ground.stack import Stack, StackConfig, free_tcp_port
 from ground.vehicle import GroundError, VehicleClient
 
@@ -90,19 +90,8 @@ def run_paper_stack(preset: Preset, out_dir: Path, *, plot: bool = True, only: I
                     progress: Callable[[Scenario], None] | None = None) -> list[dict[str, Any]]:
     """All (or ``only``) scenarios through the stack: tlogs, metrics.csv and figures in ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    wanted = set(only) if only is not None else None
-    rows = []
-    for scenario in SCENARIOS:
-        if wanted is not None and scenario.name not in wanted:
-            continue
-        record = fly_scenario(preset, scenario, out_dir / f"{scenario.name}_{scenario.controller.value}.tlog")
-        rows.append(scenario_metrics(preset, scenario, record))
-        if plot:
-            from ground.plots import plot_scenario
 
-            plot_scenario(record, scenario.title + f" [{preset.name}, stack]",
-                          out_dir / f"{scenario.name}_{scenario.controller.value}.png")
-        if progress is not None:
-            progress(scenario)
-    write_metrics_csv(rows, out_dir / "metrics.csv")
-    return rows
+    def fly(preset: Preset, scenario: Scenario, out: Path) -> RunRecord:
+        return fly_scenario(preset, scenario, out / f"{scenario.name}_{scenario.controller.value}.tlog")
+
+    return run_paper(preset, out_dir, plot=plot, only=only, progress=progress, fly=fly, label=", stack")
