@@ -122,6 +122,7 @@ class TelemetryScheduler:
         """Apply group rates (parameters TLM_*); per-message overrides are dropped."""
         self.rates = rates
         self._interval = self._defaults(rates)
+        self._next.clear()  # new rates apply from the next step
 
     def set_interval(self, msg_id: int, interval_us: float) -> bool:
         """MAV_CMD_SET_MESSAGE_INTERVAL; False for a message this autopilot does not stream."""
