@@ -14,7 +14,6 @@ import socket
 import subprocess
 import sys
 import tempfile
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -160,13 +159,3 @@ class Stack:
                         with contextlib.suppress(OSError):
                             stream.close()
         self._tmp.cleanup()
-
-
-def wait_until(predicate: Any, timeout_s: float, poll_s: float = 0.01) -> bool:
-    """Poll ``predicate()`` until true or ``timeout_s`` passes (no fixed sleeps as sync)."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(poll_s)
-    return bool(predicate())

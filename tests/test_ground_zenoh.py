@@ -75,15 +75,11 @@ def test_discovery_arm_ack_and_refusal(live_stack: tuple[Stack, int]) -> None:
 
 
 def test_no_vehicle_is_one_line_and_nonzero() -> None:
-    port = free_tcp_port()
-    with pytest.raises(GroundError, match="no vehicle"), subprocess.Popen(
-            [sys.executable, "-c", "import time; time.sleep(30)"]) as idle:  # nothing listens on port
-        try:
-            VehicleClient(ground_options(listen=[f"tcp/127.0.0.1:{port}"]), None, discover_timeout_s=0.5)
-        finally:
-            idle.kill()
+    port = free_tcp_port()  # nothing listens there
+    with pytest.raises(GroundError, match="no vehicle"):
+        VehicleClient(ground_options(listen=[f"tcp/127.0.0.1:{port}"]), None, discover_timeout_s=0.5)
     proc = ground(port, "arm", "--timeout", "0.5")
-    assert proc.returncode == 1 and len(proc.stderr.strip().splitlines()) == 1
+    assert proc.returncode == 1 and proc.stderr.strip() == "depthpilot-ground: no vehicle found"
 
 
 def test_sixty_second_log_has_no_gaps_and_mavlogdump_reads_it(tmp_path: Path) -> None:
