@@ -1,4 +1,4 @@
-"""Shared definitions of depthpilot: typed configuration helpers and (later) the wire contract.
+"""Shared definitions of depthpilot: the wire contract, MAVLink and Zenoh endpoints, typed config.
 
 Nothing here does I/O at import time.
 """
