@@ -70,6 +70,8 @@ class AutopilotOptions:
     telemetry: TelemetryRates = field(default_factory=TelemetryRates)
     params_file: Path | None = None
     """Where accepted parameter changes persist (None: not persisted)."""
+    signing_key: bytes | None = None
+    """MAVLink 2 signing key of the ground links: only correctly signed requests are accepted."""
 
 
 class AutopilotApp:
@@ -87,9 +89,10 @@ class AutopilotApp:
         """Ground links (Zenoh, plain MAVLink): telemetry goes to all, requests come from any."""
         if options.zenoh is not None:
             self.links.append(ZenohVehicleEndpoint(options.zenoh, sysid=options.sysid,
-                                                   compid=AUTOPILOT_COMPID))
+                                                   compid=AUTOPILOT_COMPID, signing_key=options.signing_key))
         if options.gcs_url:
-            self.links.append(MavEndpoint(options.gcs_url, sysid=options.sysid, compid=AUTOPILOT_COMPID))
+            self.links.append(MavEndpoint(options.gcs_url, sysid=options.sysid, compid=AUTOPILOT_COMPID,
+                                          signing_key=options.signing_key))
         # A message is built once (with this encoder) and packed by each link with its own seq.
         self.mav = self.sim.mav
         self.telemetry = TelemetryScheduler(self.mav, self.params.telemetry, config.model.full_thrust_n)
@@ -164,7 +167,8 @@ class AutopilotApp:
             self.core.reached.clear()
             if self.links:
                 for out in self.telemetry.messages(t_usec, step, pressure, self._pending_temperature_c,
-                                                   self.sim.bad_frames, self.core.mission_seq):
+                                                   self.sim.bad_frames, self.core.mission_seq,
+                                                   sum(link.signing_rejects for link in self.links)):
                     self.publish(out)
 
     def _on_sim_message(self, msg: Any) -> None:

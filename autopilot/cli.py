@@ -20,6 +20,7 @@ from depthpilot.config import ConfigError
 from depthpilot.link import LinkError
 from depthpilot.presets import PRESETS, config_document
 from depthpilot.process import fail, on_termination
+from depthpilot.signing import SigningKeyError, load_key
 from depthpilot.wire import AUTOPILOT_SIM_URL_DEFAULT, VEHICLE_SYSID_DEFAULT, ZENOH_LISTEN_DEFAULT
 from depthpilot.zenoh_link import ZenohLinkError, vehicle_options
 
@@ -39,6 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="Zenoh endpoint to connect to, e.g. a router tcp/10.0.0.2:7447 (repeatable)")
     p.add_argument("--zenoh-config", type=Path, help="Zenoh json5 configuration file")
+    p.add_argument("--signing-key", type=Path,
+                   help="MAVLink 2 signing key file (depthpilot-ground keygen): ground requests must be signed")
     p.add_argument("--no-zenoh", action="store_true", help="no Zenoh session (plain --gcs only)")
     p.add_argument("--params-file", type=Path,
                    help="where parameter changes persist (default: $XDG_STATE_HOME/depthpilot/"
@@ -92,9 +95,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                                    arm=args.arm, mode=mode, mission=mission, zenoh=zenoh_opts,
                                    params_file=params_path(args.params_file, args.sysid),
                                    telemetry=TelemetryRates(fast_hz=args.telemetry_hz)
-                                   if args.telemetry_hz else TelemetryRates())
+                                   if args.telemetry_hz else TelemetryRates(),
+                                   signing_key=load_key(args.signing_key) if args.signing_key else None)
         app = AutopilotApp(config, options)
-    except (ConfigError, LinkError, ZenohLinkError, ParamError, OSError) as exc:
+    except (ConfigError, LinkError, ZenohLinkError, ParamError, SigningKeyError, OSError) as exc:
         return fail(PROG, str(exc))
 
     def stop() -> None:

@@ -64,9 +64,11 @@ _SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mavlink.MAV_SYS_ST
             | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
 
 
-def sys_status(mav: mavlink.MAVLink, mode: Mode, failsafe: Failsafe, errors_comm: int) -> Any:
+def sys_status(mav: mavlink.MAVLink, mode: Mode, failsafe: Failsafe, errors_comm: int,
+               signing_rejects: int = 0) -> Any:
     """SYS_STATUS: pressure sensor health cleared by the sensor failsafe, depth control health
-    cleared by the depth-limit failsafe."""
+    cleared by the depth-limit failsafe; ``errors_comm`` = bad frames on the simulator link,
+    ``errors_count2`` = ground frames refused for a missing or bad signature."""
     enabled = mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
     if mode is not Mode.DISARMED:
         enabled |= (mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
@@ -77,7 +79,7 @@ def sys_status(mav: mavlink.MAVLink, mode: Mode, failsafe: Failsafe, errors_comm
     if Failsafe.DEPTH_LIMIT in failsafe:
         health &= ~mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
     return mav.sys_status_encode(_SENSORS, enabled, health, 0, 0, -1, -1, 0, min(errors_comm, 65535),
-                                 0, 0, 0, 0)
+                                 0, min(signing_rejects, 65535), 0, 0)
 
 
 STREAM_IDS = {
@@ -152,14 +154,15 @@ class TelemetryScheduler:
         return True
 
     def messages(self, time_usec: int, step: AutopilotStep, pressure_pa: float | None,
-                 temperature_c: float, errors_comm: int, mission_seq: int = 0) -> list[Any]:
+                 temperature_c: float, errors_comm: int, mission_seq: int = 0,
+                 signing_rejects: int = 0) -> list[Any]:
         mav, out = self.mav, []
         ms = time_usec // 1000
         ids = STREAM_IDS
         est, ref, ctl = step.estimate, step.reference, step.output
         nan = math.nan
         if self._due(ids["SYS_STATUS"], time_usec):
-            out.append(sys_status(mav, step.mode, step.failsafe, errors_comm))
+            out.append(sys_status(mav, step.mode, step.failsafe, errors_comm, signing_rejects))
         if self._due(ids["MISSION_CURRENT"], time_usec):
             out.append(mav.mission_current_encode(mission_seq))
         if self._due(ids["LOCAL_POSITION_NED"], time_usec) and est is not None:

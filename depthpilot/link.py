@@ -31,7 +31,7 @@ class LinkError(OSError):
 class MavEndpoint:
     """One MAVLink connection: send messages, poll received ones."""
 
-    def __init__(self, url: str, *, sysid: int, compid: int) -> None:
+    def __init__(self, url: str, *, sysid: int, compid: int, signing_key: bytes | None = None) -> None:
         try:
             self.conn = mavutil.mavlink_connection(
                 url, source_system=sysid, source_component=compid, dialect=MAVLINK_DIALECT,
@@ -42,6 +42,10 @@ class MavEndpoint:
         self.mav: mavlink.MAVLink = self.conn.mav
         self.mav.robust_parsing = True
         self.url = url
+        if signing_key is not None:
+            from depthpilot.signing import enable_signing
+
+            enable_signing(self.mav, signing_key)
         self._datagrams = isinstance(self.conn, mavutil.mavudp)
         if self._datagrams:
             # Bursts of telemetry in fast lockstep outrun the default ~200 kB buffer.
@@ -49,6 +53,11 @@ class MavEndpoint:
                 self.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
         self.bad_frames = 0
         self.frames_in = 0
+
+    @property
+    def signing_rejects(self) -> int:
+        """Frames refused for a missing or bad signature (0 without a key)."""
+        return int(self.mav.signing.reject_count)
 
     def fileno(self) -> int:
         return int(self.conn.fd) if self.conn.fd is not None else self.conn.port.fileno()

@@ -19,6 +19,7 @@ from typing import Any
 import zenoh
 
 from depthpilot.link import mavlink
+from depthpilot.signing import enable_signing
 from depthpilot.wire import (
     ZENOH_LISTEN_DEFAULT,
     key_alive,
@@ -132,7 +133,7 @@ class ZenohVehicleEndpoint:
     """The autopilot's ground link: publishes on .../out, receives .../in, holds .../alive."""
 
     def __init__(self, options: ZenohOptions, *, sysid: int, compid: int,
-                 session: zenoh.Session | None = None) -> None:
+                 session: zenoh.Session | None = None, signing_key: bytes | None = None) -> None:
         self._own_session = session is None
         self.session = session or open_session(options)
         self.publisher = self.session.declare_publisher(
@@ -144,6 +145,14 @@ class ZenohVehicleEndpoint:
             key_mavlink_in(sysid), zenoh.handlers.FifoChannel(4096))
         self.token = self.session.liveliness().declare_token(key_alive(sysid))
         self._parser = _parser()
+        if signing_key is not None:
+            enable_signing(self.mav, signing_key)
+            enable_signing(self._parser.mav, signing_key)
+
+    @property
+    def signing_rejects(self) -> int:
+        """Frames refused for a missing or bad signature (0 without a key)."""
+        return int(self._parser.mav.signing.reject_count)
 
     @property
     def bad_frames(self) -> int:
@@ -176,7 +185,7 @@ class ZenohGroundEndpoint:
     """The ground station's link to one vehicle (or, for logging, to all of them)."""
 
     def __init__(self, options: ZenohOptions, *, sysid: int | None, src_sysid: int, src_compid: int,
-                 session: zenoh.Session | None = None) -> None:
+                 session: zenoh.Session | None = None, signing_key: bytes | None = None) -> None:
         self._own_session = session is None
         self.session = session or open_session(options)
         self.sysid = sysid
@@ -188,6 +197,9 @@ class ZenohGroundEndpoint:
         self.mav = mavlink.MAVLink(_Writer(self.publisher) if self.publisher else None,
                                    srcSystem=src_sysid, srcComponent=src_compid)
         self._parsers: dict[str, _Parser] = {}
+        self.signing_key = signing_key
+        if signing_key is not None:
+            enable_signing(self.mav, signing_key)
 
     def vehicles(self, timeout_s: float = 1.0) -> list[int]:
         """Sysids holding a liveliness token now."""
@@ -229,6 +241,8 @@ class ZenohGroundEndpoint:
             parser = self._parsers.get(key)
             if parser is None:
                 parser = self._parsers[key] = _parser()
+                if self.signing_key is not None:
+                    enable_signing(parser.mav, self.signing_key)
             yield from parser.parse(data)
 
     def stats(self) -> dict[str, int]:

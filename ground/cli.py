@@ -80,6 +80,18 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _keygen(args: argparse.Namespace) -> int:
+    from depthpilot.signing import SigningKeyError, write_key
+
+    try:
+        write_key(Path(args.file), overwrite=args.force)
+    except (SigningKeyError, OSError) as exc:
+        print(f"depthpilot-ground: {exc}", file=sys.stderr)
+        return 1
+    print(f"wrote a 32-byte signing key to {args.file} (mode 0600); pass --signing-key on both sides")
+    return 0
+
+
 def _router(args: argparse.Namespace) -> int:
     import threading
 
@@ -132,6 +144,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="chattering: share of thrust power above this frequency (default 1 Hz)")
     an.add_argument("--all", action="store_true", help="show every metric in the table")
     an.set_defaults(func=lambda args: __import__("ground.analyze_cmd", fromlist=["x"]).cmd_analyze(args))
+    kg = sub.add_parser("keygen", help="write a new 32-byte MAVLink signing key to FILE")
+    kg.add_argument("file")
+    kg.add_argument("--force", action="store_true", help="replace an existing key file")
+    kg.set_defaults(func=_keygen)
     r = sub.add_parser("router", help="run a Zenoh router (for a fleet, or other machines)")
     r.add_argument("--listen", action="append", metavar="ENDPOINT",
                    help="endpoint to listen on (repeatable; default tcp/127.0.0.1:7447)")
@@ -156,6 +172,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--listen", action="append", metavar="ENDPOINT", help="Zenoh endpoint to listen on")
     p.add_argument("--zenoh-config", type=Path, help="Zenoh json5 configuration file")
     p.add_argument("--timeout", type=float, default=3.0, help="seconds to find the vehicle (default 3)")
+    p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key (see keygen)")
 
 
 def _vehicle_commands(sub: Any) -> None:

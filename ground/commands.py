@@ -24,7 +24,15 @@ def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
 
 
 def _vehicle(args: argparse.Namespace) -> VehicleClient:
-    return VehicleClient(zenoh_options(args), args.sysid, discover_timeout_s=args.timeout)
+    key = None
+    if getattr(args, "signing_key", None):
+        from depthpilot.signing import SigningKeyError, load_key
+
+        try:
+            key = load_key(Path(args.signing_key))
+        except SigningKeyError as exc:
+            raise GroundError(str(exc)) from None
+    return VehicleClient(zenoh_options(args), args.sysid, discover_timeout_s=args.timeout, signing_key=key)
 
 
 def cmd_vehicles(args: argparse.Namespace) -> int:

@@ -48,7 +48,8 @@ def discover(options: ZenohOptions, timeout_s: float = 1.0, settle_s: float = 0.
 class VehicleClient:
     """Commands and replies for vehicle ``sysid`` (see docs/protocol.md)."""
 
-    def __init__(self, options: ZenohOptions, sysid: int | None, *, discover_timeout_s: float = 2.0) -> None:
+    def __init__(self, options: ZenohOptions, sysid: int | None, *, discover_timeout_s: float = 2.0,
+                 signing_key: bytes | None = None) -> None:
         self.session = open_session(options)
         probe = ZenohGroundEndpoint(options, sysid=None, src_sysid=GROUND_SYSID, src_compid=GROUND_COMPID,
                                     session=self.session)
@@ -80,7 +81,7 @@ class VehicleClient:
             raise GroundError(f"vehicle {sysid} not found")
         self.sysid = sysid
         self.link = ZenohGroundEndpoint(options, sysid=sysid, src_sysid=GROUND_SYSID,
-                                        src_compid=GROUND_COMPID, session=self.session)
+                                        src_compid=GROUND_COMPID, session=self.session, signing_key=signing_key)
         self.mav = self.link.mav
         self._backlog: list[Any] = []
 
