@@ -24,6 +24,7 @@ from autopilot.commands import addressed_to, handle_command_long, handle_positio
 from autopilot.config import AutopilotConfig
 from autopilot.mission_items import MissionItem, MissionItemError, MissionResult, items_to_mission
 from autopilot.mission_protocol import MissionServer
+from autopilot.mission_store import load_mission_file, save_mission_file
 from autopilot.params import PARAM_MESSAGES, ParamStore, handle_param_message
 from autopilot.supervisor import (
     SEVERITY_WARNING,
@@ -70,6 +71,8 @@ class AutopilotOptions:
     telemetry: TelemetryRates = field(default_factory=TelemetryRates)
     params_file: Path | None = None
     """Where accepted parameter changes persist (None: not persisted)."""
+    mission_file: Path | None = None
+    """Where the accepted mission persists, restored at start-up (None: not persisted)."""
     signing_key: bytes | None = None
     """MAVLink 2 signing key of the ground links: only correctly signed requests are accepted."""
 
@@ -96,8 +99,16 @@ class AutopilotApp:
         # A message is built once (with this encoder) and packed by each link with its own seq.
         self.mav = self.sim.mav
         self.telemetry = TelemetryScheduler(self.mav, self.params.telemetry, config.model.full_thrust_n)
+        self._boot_events: list[Event] = []
+        saved = load_mission_file(options.mission_file) if options.mission_file else ()
         self.missions = MissionServer(self.mav, system_id=options.sysid, component_id=AUTOPILOT_COMPID,
-                                      commit=self._commit_mission)
+                                      commit=self._commit_mission, items=saved)
+        if saved and options.mission is None:
+            try:
+                self.core.set_mission(items_to_mission(saved, config.depth_limit_m))
+            except (MissionItemError, CommandRefusedError) as exc:
+                self.core.drain_events()
+                self._boot_events = [Event(SEVERITY_WARNING, f"saved mission refused: {exc}"[:50])]
         self._mission_link: Any = None
         self.period_usec = round(1e6 / config.control_rate_hz)
         self.command = 0.0
@@ -189,6 +200,9 @@ class AutopilotApp:
     def run_once(self, timeout_s: float = 0.05) -> None:
         now = time.monotonic()
         self._heartbeat(now)
+        if self._boot_events:
+            self._announce(self._boot_events)
+            self._boot_events = []
         if (self._last_sim_wall is not None and not self._link_lost
                 and now - self._last_sim_wall > self.config.failsafe.link_timeout_s):
             self._link_lost = True
@@ -228,12 +242,16 @@ class AutopilotApp:
         """MissionServer callback: validate and install (raises MissionItemError to refuse)."""
         if not items:
             self.core.clear_mission()
+            if self.options.mission_file is not None:
+                save_mission_file(self.options.mission_file, ())
             return
         mission = items_to_mission(items, self.config.depth_limit_m)
         try:
             self.core.set_mission(mission)
         except CommandRefusedError as exc:
             raise MissionItemError(0, MissionResult.DENIED, str(exc)) from None
+        if self.options.mission_file is not None:
+            save_mission_file(self.options.mission_file, items)
 
     def _on_mission_message(self, link: Any, msg: Any) -> None:
         before = self.missions.current_seq

@@ -13,6 +13,7 @@ from autopilot.app import AutopilotApp, AutopilotOptions
 from autopilot.config import AutopilotConfig, autopilot_config_from_toml
 from autopilot.control.base import ControllerKind
 from autopilot.estimator import EstimatorKind
+from autopilot.mission_store import MissionFileCorruptError
 from autopilot.params import ParamError
 from autopilot.supervisor import Mission, Mode
 from autopilot.telemetry import TelemetryRates
@@ -45,7 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-zenoh", action="store_true", help="no Zenoh session (plain --gcs only)")
     p.add_argument("--params-file", type=Path,
                    help="where parameter changes persist (default: $XDG_STATE_HOME/depthpilot/"
-                        "params-<sysid>.json, i.e. ~/.local/state/...); 'none' to not persist")
+                        "params-<sysid>.json, i.e. ~/.local/state/...); 'none' to not persist. The "
+                        "accepted mission is saved next to it (mission-<sysid>.json)")
     p.add_argument("--sysid", type=int, default=VEHICLE_SYSID_DEFAULT)
     p.add_argument("--controller", choices=[k.value for k in ControllerKind])
     p.add_argument("--estimator", choices=[k.value for k in EstimatorKind])
@@ -66,6 +68,12 @@ def params_path(arg: Path | None, sysid: int) -> Path | None:
     state = Path(os.environ.get("XDG_STATE_HOME") or Path.home() / ".local" / "state") / "depthpilot"
     state.mkdir(parents=True, exist_ok=True)
     return state / f"params-{sysid}.json"
+
+
+def mission_path(params_arg: Path | None, sysid: int) -> Path | None:
+    """The saved mission sits next to the parameter file (none when parameters are not saved)."""
+    params = params_path(params_arg, sysid)
+    return None if params is None else params.with_name(f"mission-{sysid}.json")
 
 
 def config_from_args(args: argparse.Namespace) -> AutopilotConfig:
@@ -94,11 +102,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         options = AutopilotOptions(sim_url=args.sim, gcs_url=args.gcs, sysid=args.sysid,
                                    arm=args.arm, mode=mode, mission=mission, zenoh=zenoh_opts,
                                    params_file=params_path(args.params_file, args.sysid),
+                                   mission_file=mission_path(args.params_file, args.sysid),
                                    telemetry=TelemetryRates(fast_hz=args.telemetry_hz)
                                    if args.telemetry_hz else TelemetryRates(),
                                    signing_key=load_key(args.signing_key) if args.signing_key else None)
         app = AutopilotApp(config, options)
-    except (ConfigError, LinkError, ZenohLinkError, ParamError, SigningKeyError, OSError) as exc:
+    except (ConfigError, LinkError, ZenohLinkError, ParamError, SigningKeyError, MissionFileCorruptError,
+            OSError) as exc:
         return fail(PROG, str(exc))
 
     def stop() -> None:

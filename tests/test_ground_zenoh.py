@@ -231,3 +231,57 @@ def test_fleet_on_a_router_and_sysid_selection(tmp_path: Path) -> None:
             stack.close()
         router.terminate()
         router.wait(10)
+
+
+def test_autopilot_restart_restores_mission_and_params_and_comes_back_disarmed(tmp_path: Path) -> None:
+    port = free_tcp_port()
+    cfg = StackConfig(zenoh_port=port, params_file=tmp_path / "params.json",
+                      sitl_args=(*PAPER, "--speed", "1"), autopilot_args=PAPER)
+    mission = tmp_path / "m.toml"
+    mission.write_text('[mission]\n[[mission.item]]\nkind = "waypoint"\ndepth_m = 2.5\nhold_s = 1.0\n')
+    with Stack(cfg) as stack:
+        stack.start()
+        _wait_for_vehicle(port)
+        _cli_ok(port, "mission", "upload", str(mission))
+        _cli_ok(port, "param", "set", "SMC_K", "15")
+        _cli_ok(port, "arm")
+        stack.kill_autopilot()  # SIGKILL: nothing is flushed on the way out
+        stack.start_autopilot()
+        _wait_for_vehicle(port)
+        back = tmp_path / "back.txt"
+        _cli_ok(port, "mission", "download", str(back))
+        from ground.mission_files import load_mission_file
+
+        assert load_mission_file(back) == load_mission_file(mission)
+        assert _cli_ok(port, "param", "get", "SMC_K").split() == ["SMC_K", "15"]
+        status = _cli_ok(port, "status", "--once")
+        assert "DISARMED" in status  # documented: a restarted autopilot comes back disarmed
+        _cli_ok(port, "arm")
+        _cli_ok(port, "mission", "start")  # the restored mission flies
+
+
+def test_ground_killed_mid_upload_leaves_the_old_mission(live_stack: tuple[Stack, int], tmp_path: Path) -> None:
+    _stack, port = live_stack
+    old = tmp_path / "old.toml"
+    old.write_text('[mission]\n[[mission.item]]\nkind = "waypoint"\ndepth_m = 1.0\n')
+    _cli_ok(port, "mission", "upload", str(old))
+    # A ground that announces 5 items, sends one, and dies.
+    vehicle = VehicleClient(ground_options(connect=[f"tcp/127.0.0.1:{port}"]), 1, discover_timeout_s=10)
+    try:
+        mav = vehicle.mav
+        vehicle.send(mav.mission_count_encode(1, 1, 5, mavlink.MAV_MISSION_TYPE_MISSION))
+        request = vehicle.wait_for(lambda m: m.get_type() == "MISSION_REQUEST_INT" and m.seq == 0, 5)
+        assert request is not None
+        vehicle.send(mav.mission_item_int_encode(1, 1, 0, 0, 16, 0, 1, 0, 0, 0, 0, 0, 0, 0,
+                                                 mavlink.MAV_MISSION_TYPE_MISSION))
+        started = time.monotonic()
+        cancel = vehicle.wait_for(lambda m: m.get_type() == "MISSION_ACK", 15)  # it retries, then gives up
+        assert cancel is not None and cancel.type == mavlink.MAV_MISSION_OPERATION_CANCELLED
+        assert 4.0 < time.monotonic() - started < 10.0  # 1 s timeout x 5 retries (docs/missions.md)
+    finally:
+        vehicle.close()
+    back = tmp_path / "back.txt"
+    _cli_ok(port, "mission", "download", str(back))
+    from ground.mission_files import load_mission_file
+
+    assert load_mission_file(back) == load_mission_file(old)

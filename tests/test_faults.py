@@ -1,0 +1,104 @@
+"""Injected faults end to end: sensor spikes gated, dropout -> failsafe on time, and a tlog that
+survives SIGKILL of the ground process. Real processes, free ports, waits on conditions."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ground.collect import MavCollector
+from ground.stack import Stack, StackConfig, free_tcp_port, free_udp_port
+from ground.tlog_reader import read_tlog
+
+FLY = ("--preset", "paper", "--arm", "--mode", "auto", "--mission", "paper", "--controller", "asmc",
+       "--estimator", "kalman", "--telemetry-hz", "100")
+
+
+@pytest.fixture
+def collector() -> Iterator[tuple[MavCollector, int]]:
+    port = free_udp_port()
+    col = MavCollector(f"udpin:127.0.0.1:{port}")
+    yield col, port
+    col.close()
+
+
+def _fly_with_faults(col: MavCollector, port: int, faults_toml: str, tmp_path: Path, seconds: float) -> tuple:
+    config = tmp_path / "faults.toml"
+    config.write_text("[sitl.sensor]\nnoise_depth_m = 0.02\n" + faults_toml)
+    cfg = StackConfig(gcs_port=port, sitl_args=("--preset", "paper", "--config", str(config), "--speed", "0",
+                                                "--duration", str(seconds), "--truth-rate", "100"),
+                      autopilot_args=FLY)
+    with Stack(cfg) as stack:
+        stack.start()
+        while stack.sitl is not None and stack.sitl.poll() is None:
+            col.pump(0.05)
+        stack.wait_sitl(30)
+        while col.pump(0.3):
+            pass
+    ctrl = {m.time_usec: m.data for m in col.of_type("DEBUG_FLOAT_ARRAY") if m.name == "ctrl"}
+    truth = {m.time_usec: m.data for m in col.of_type("DEBUG_FLOAT_ARRAY") if m.name == "sim_truth"}
+    times = np.array(sorted(set(ctrl) & set(truth)))
+    est = np.array([ctrl[t][7] for t in times])
+    true = np.array([truth[t][0] for t in times])
+    failsafe = np.array([ctrl[t][14] for t in times])
+    return times / 1e6, est, true, failsafe
+
+
+def test_spikes_are_gated_by_the_estimator(collector: tuple[MavCollector, int], tmp_path: Path) -> None:
+    col, port = collector
+    t, est, true, failsafe = _fly_with_faults(col, port, (
+        '[[sitl.sensor.faults]]\nkind = "spikes"\nstart_s = 5.0\nstop_s = 25.0\n'
+        'spike_probability = 0.05\nspike_pa = 50000.0\n'), tmp_path, 30.0)  # 5 m of water, 1 sample in 20
+    window = (t >= 5.0) & (t < 25.0)
+    assert window.sum() == 2000
+    # Ungated, each 5 m spike would move the estimate by K * 5 m = 20 cm (K = 0.04, docs/estimator.md).
+    assert np.max(np.abs(est[window] - true[window])) < 0.03
+    assert not failsafe.any()
+
+
+def test_dropout_raises_the_stale_failsafe_on_time(collector: tuple[MavCollector, int], tmp_path: Path) -> None:
+    col, port = collector
+    t, _, _, failsafe = _fly_with_faults(col, port, (
+        '[[sitl.sensor.faults]]\nkind = "dropout"\nstart_s = 10.0\nstop_s = 12.0\n'), tmp_path, 20.0)
+    raised = t[np.argmax(failsafe > 0)]
+    cleared = t[(t > raised) & (failsafe == 0)][0]
+    # Last sample at 9.99 s; 0.5 s of simulated silence is allowed, then the failsafe, at the next step.
+    assert raised == pytest.approx(10.5, abs=0.011)
+    assert cleared == pytest.approx(12.0, abs=0.011)  # the first sample after the dropout clears it
+    texts = [m.text for m in col.of_type("STATUSTEXT")]
+    assert any("depth sensor stale" in x for x in texts) and "depth sensor back" in texts
+
+
+def test_tlog_survives_sigkill_of_the_ground(tmp_path: Path) -> None:
+    port = free_tcp_port()
+    path = tmp_path / "kill.tlog"
+    cfg = StackConfig(zenoh_port=port, sitl_args=("--preset", "paper", "--speed", "1"),
+                      autopilot_args=("--preset", "paper", "--arm", "--mode", "auto", "--mission", "paper"))
+    with Stack(cfg) as stack:
+        stack.start()
+        logger = subprocess.Popen([sys.executable, "-m", "ground", "log", str(path), "--duration", "60",
+                                   "--connect", f"tcp/127.0.0.1:{port}", "--timeout", "20"],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            deadline = time.monotonic() + 60
+            while (not path.exists() or path.stat().st_size < 60_000) and time.monotonic() < deadline:
+                time.sleep(0.05)  # polling a condition (file growth), not synchronizing on time
+            assert path.stat().st_size >= 60_000
+            killed_at = time.time()
+            logger.send_signal(signal.SIGKILL)
+            logger.wait(10)
+        finally:
+            if logger.poll() is None:
+                logger.kill()
+    data = read_tlog(path)
+    assert data.frames > 500 and data.bad_crc == 0
+    last_s = float(np.nanmax(np.concatenate([s["wall_time_s"] for s in data.streams.values()
+                                             if len(s.get("wall_time_s", ()))])))
+    assert killed_at - last_s < 0.1  # at most the last 100 ms missing
