@@ -118,6 +118,8 @@ class AutopilotApp:
         self._pending_pressure_pa: float | None = None
         self._pending_temperature_c = math.nan
         self._last_sim_wall: float | None = None
+        self._sim_speed = 1.0
+        """Moving average of simulated seconds per wall second, from HIL_SENSOR arrivals."""
         self._link_lost = False
         self._last_heartbeat = -math.inf
         self.steps = 0
@@ -185,7 +187,14 @@ class AutopilotApp:
     def _on_sim_message(self, msg: Any) -> None:
         mtype = msg.get_type()
         if mtype == "HIL_SENSOR":
-            self._last_sim_wall = time.monotonic()
+            now = time.monotonic()
+            if self._last_sim_wall is not None and self._last_time_usec is not None:
+                # Simulated seconds per wall second over the last messages: > 2 means lockstep
+                # flat out, where busy-polling pays; ~1 means real time, where it only burns CPU.
+                sim_gap_s = max(0.0, (msg.time_usec - self._last_time_usec) / 1e6)
+                ratio = min(sim_gap_s / max(now - self._last_sim_wall, 1e-6), 1000.0)
+                self._sim_speed += 0.1 * (ratio - self._sim_speed)
+            self._last_sim_wall = now
             if self._link_lost:
                 self._link_lost = False
             self._on_hil_sensor(msg)
@@ -208,7 +217,8 @@ class AutopilotApp:
             self._link_lost = True
             self.core.link_lost()
             self._announce(self.core.drain_events())
-        self.sim.wait(timeout_s, spin_s=SPIN_S)
+        # Busy-poll only when the simulator runs much faster than real time (lockstep flat out).
+        self.sim.wait(timeout_s, spin_s=SPIN_S if self._sim_speed > 2.0 else 0.0)
         for msg in self.sim.poll():
             self._on_sim_message(msg)
         for link in self.links:

@@ -66,6 +66,8 @@ def open_session(options: ZenohOptions) -> zenoh.Session:
         if options.config_file is None:
             conf.insert_json5("mode", json.dumps(options.mode))
             conf.insert_json5("scouting/multicast/enabled", "false")
+        elif options.mode == "router":
+            conf.insert_json5("mode", json.dumps("router"))  # the router command is always a router
         if options.listen:
             conf.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
         if options.connect:

@@ -97,10 +97,12 @@ def _router(args: argparse.Namespace) -> int:
 
     from depthpilot.zenoh_link import ZenohOptions, open_session
 
-    listen = args.listen or ["tcp/127.0.0.1:7447"]
+    # A config file keeps its own endpoints unless --listen is given; the mode is always router.
+    listen = args.listen or ([] if args.zenoh_config else ["tcp/127.0.0.1:7447"])
     session = open_session(ZenohOptions(listen=tuple(listen), connect=tuple(args.connect or ()),
                                         config_file=args.zenoh_config, mode="router"))
-    print(f"zenoh router listening on {', '.join(listen)} (Ctrl-C to stop)", flush=True)
+    where = ", ".join(listen) if listen else f"the endpoints of {args.zenoh_config}"
+    print(f"zenoh router listening on {where} (Ctrl-C to stop)", flush=True)
     stop = threading.Event()
     try:
         stop.wait(args.duration)

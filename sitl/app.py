@@ -180,7 +180,9 @@ class SitlApp:
             remaining = deadline - time.perf_counter()
             if remaining <= 0.0:
                 return False
-            self.link.wait(remaining, spin_s=SPIN_S)
+            # Busy-poll only flat out: in real time the answer's wake-up latency does not matter,
+            # and a fleet of simulators spinning would eat the machine.
+            self.link.wait(remaining, spin_s=SPIN_S if self.options.speed == 0.0 else 0.0)
 
     # -- main loop -----------------------------------------------------------------------------
 

@@ -102,3 +102,68 @@ def test_tlog_survives_sigkill_of_the_ground(tmp_path: Path) -> None:
     last_s = float(np.nanmax(np.concatenate([s["wall_time_s"] for s in data.streams.values()
                                              if len(s.get("wall_time_s", ()))])))
     assert killed_at - last_s < 0.1  # at most the last 100 ms missing
+
+
+def _grows(path: Path, by_bytes: int, timeout_s: float) -> bool:
+    start = path.stat().st_size if path.exists() else 0
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if path.exists() and path.stat().st_size >= start + by_bytes:
+            return True
+        time.sleep(0.05)  # polling a condition (file growth)
+    return False
+
+
+def test_router_restart_logging_continues_and_the_gap_is_measured(tmp_path: Path) -> None:
+    import threading
+
+    from depthpilot.zenoh_link import ground_options
+    from ground.commands import record_tlog
+    from ground.vehicle import discover
+
+    port = free_tcp_port()
+
+    def router() -> subprocess.Popen[str]:
+        proc = subprocess.Popen([sys.executable, "-m", "ground", "router", "--listen", f"tcp/127.0.0.1:{port}"],
+                                stdout=subprocess.PIPE, text=True)
+        assert proc.stdout is not None and "listening" in proc.stdout.readline()
+        return proc
+
+    first = router()
+    second = None
+    path = tmp_path / "router.tlog"
+    result: dict = {}
+    stop = threading.Event()
+    cfg = StackConfig(zenoh_connect=f"tcp/127.0.0.1:{port}", sitl_args=("--preset", "paper", "--speed", "1"),
+                      autopilot_args=("--preset", "paper"))
+    try:
+        with Stack(cfg) as stack:
+            stack.start()
+            options = ground_options(connect=[f"tcp/127.0.0.1:{port}"])
+            deadline = time.monotonic() + 30
+            while discover(options, timeout_s=1.0) != [1]:
+                assert time.monotonic() < deadline
+            logger = threading.Thread(target=lambda: result.update(record_tlog(
+                options, path, sysid=1, duration_s=120, live=False, stop=stop.is_set)))
+            logger.start()
+            assert _grows(path, 20_000, 20)
+            first.terminate()
+            first.wait(10)
+            killed = time.time()
+            assert _grows(path, 10_000, 20)  # the peers keep talking (Zenoh meshes them) or reconnect
+            second = router()
+            assert _grows(path, 10_000, 20)
+            stop.set()
+            logger.join(30)
+    finally:
+        for proc in (first, second):
+            if proc is not None and proc.poll() is None:
+                proc.terminate()
+                proc.wait(10)
+    data = read_tlog(path)
+    wall = np.sort(np.concatenate([s["wall_time_s"] for s in data.streams.values()
+                                   if len(s.get("wall_time_s", ()))]))
+    around = wall[(wall > killed - 1.0) & (wall < killed + 5.0)]
+    gap_s = float(np.max(np.diff(around)))
+    assert result["lost"] == data.lost_frames  # what the live line reported is what the file shows
+    assert gap_s < 5.0 and data.lost_frames < 500  # measured here: gap 0.17 s, 0 frames lost
