@@ -35,11 +35,17 @@ class FailsafeParams:
     """SURFACE action: open-loop upward thrust magnitude (N)."""
     link_timeout_s: float = 0.5
     """Wall-clock seconds without any simulator message before the link counts as lost."""
+    stuck_timeout_s: float = 0.0
+    """Simulated seconds of bit-identical pressure samples before the sensor counts as stuck
+    (stale); 0 disables it. Only meaningful with a noisy sensor: a noise-free one at rest repeats
+    its value legitimately."""
 
     def __post_init__(self) -> None:
         require(0.02 <= self.sensor_timeout_s <= 60, "sensor_timeout_s must be in [0.02, 60]")
         require(0 <= self.surface_thrust_n <= 1000, "surface_thrust_n must be in [0, 1000]")
         require(0.05 <= self.link_timeout_s <= 60, "link_timeout_s must be in [0.05, 60]")
+        require(self.stuck_timeout_s == 0 or 0.05 <= self.stuck_timeout_s <= 60,
+                "stuck_timeout_s must be 0 (off) or in [0.05, 60]")
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)

@@ -272,6 +272,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     _real("FS_SURF_THR", "failsafe.surface_thrust_n", 0, 1000, "N", "Sensor failsafe SURFACE: upward thrust"),
     _real("FS_LINK_TMO", "failsafe.link_timeout_s", 0.05, 60, "s",
           "Wall time without a simulator message before the link counts as lost"),
+    _real("FS_STUCK_TMO", "failsafe.stuck_timeout_s", 0, 60, "s",
+          "bit-identical pressure samples for this long count as a stuck sensor (0 = off)"),
     # -- telemetry
     _real("TLM_FAST_HZ", "fast_hz", 0, 1000, "Hz", "Fast telemetry streams rate; 0 off", target=_T),
     _real("TLM_STAT_HZ", "sys_status_hz", 0, 100, "Hz", "SYS_STATUS rate; 0 off", target=_T),

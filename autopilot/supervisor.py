@@ -140,6 +140,8 @@ class DepthAutopilot:
         self._events: list[Event] = []
         self._last_time_s: float | None = None
         self._last_sample_s: float | None = None
+        self._last_pressure_pa: float | None = None
+        self._changed_s: float | None = None
         self._link_lost = False
         self.estimate: StateEstimate | None = None
         self.mission_started_s: float | None = None
@@ -335,6 +337,9 @@ class DepthAutopilot:
         self._last_time_s = time_s
         if pressure_pa is not None and math.isfinite(pressure_pa):
             self._last_sample_s = time_s
+            if pressure_pa != self._last_pressure_pa:
+                self._last_pressure_pa = pressure_pa
+                self._changed_s = time_s
         else:
             pressure_pa = None
         self.estimate = (self._estimator.update(dt_s, pressure_pa)
@@ -342,9 +347,11 @@ class DepthAutopilot:
         # Sensor health.
         stale = (self._last_sample_s is None and time_s > fs.sensor_timeout_s) or (
             self._last_sample_s is not None and time_s - self._last_sample_s > fs.sensor_timeout_s)
-        if stale:
-            self._raise_sensor_failsafe("depth sensor stale")
-        elif pressure_pa is not None and Failsafe.SENSOR in self.failsafe:
+        stuck = (fs.stuck_timeout_s > 0 and self._changed_s is not None
+                 and time_s - self._changed_s > fs.stuck_timeout_s)
+        if stale or stuck:
+            self._raise_sensor_failsafe("depth sensor stuck" if stuck and not stale else "depth sensor stale")
+        elif pressure_pa is not None and Failsafe.SENSOR in self.failsafe and not stuck:
             self.failsafe &= ~Failsafe.SENSOR
             self._link_lost = False
             self._events.append(Event(SEVERITY_NOTICE, "depth sensor back"))

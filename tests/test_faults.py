@@ -29,12 +29,13 @@ def collector() -> Iterator[tuple[MavCollector, int]]:
     col.close()
 
 
-def _fly_with_faults(col: MavCollector, port: int, faults_toml: str, tmp_path: Path, seconds: float) -> tuple:
+def _fly_with_faults(col: MavCollector, port: int, faults_toml: str, tmp_path: Path, seconds: float,
+                     autopilot_toml: str = "") -> tuple:
     config = tmp_path / "faults.toml"
-    config.write_text("[sitl.sensor]\nnoise_depth_m = 0.02\n" + faults_toml)
+    config.write_text("[sitl.sensor]\nnoise_depth_m = 0.02\n" + faults_toml + autopilot_toml)
     cfg = StackConfig(gcs_port=port, sitl_args=("--preset", "paper", "--config", str(config), "--speed", "0",
                                                 "--duration", str(seconds), "--truth-rate", "100"),
-                      autopilot_args=FLY)
+                      autopilot_args=(*FLY, "--config", str(config)))
     with Stack(cfg) as stack:
         stack.start()
         while stack.sitl is not None and stack.sitl.poll() is None:
@@ -74,6 +75,18 @@ def test_dropout_raises_the_stale_failsafe_on_time(collector: tuple[MavCollector
     assert cleared == pytest.approx(12.0, abs=0.011)  # the first sample after the dropout clears it
     texts = [m.text for m in col.of_type("STATUSTEXT")]
     assert any("depth sensor stale" in x for x in texts) and "depth sensor back" in texts
+
+
+def test_stuck_sensor_triggers_the_failsafe(collector: tuple[MavCollector, int], tmp_path: Path) -> None:
+    col, port = collector
+    t, _, _, failsafe = _fly_with_faults(col, port, (
+        '[[sitl.sensor.faults]]\nkind = "stuck"\nstart_s = 10.0\nstop_s = 12.0\n'), tmp_path, 20.0,
+        "[autopilot.failsafe]\nstuck_timeout_s = 0.3\n")
+    raised = t[np.argmax(failsafe > 0)]
+    cleared = t[(t > raised) & (failsafe == 0)][0]
+    assert raised == pytest.approx(10.3, abs=0.021)  # last change at 9.99 s + 0.3 s
+    assert cleared == pytest.approx(12.0, abs=0.011)
+    assert any("depth sensor stuck" in m.text for m in col.of_type("STATUSTEXT"))
 
 
 def test_tlog_survives_sigkill_of_the_ground(tmp_path: Path) -> None:

@@ -162,3 +162,20 @@ def test_reconfigure_applies_new_gains_at_the_next_step() -> None:
     out = ap.step(0.02, _p(1.0))
     assert out.output.gain_1 == 20.0 and out.mode is Mode.DEPTH_HOLD
     assert out.estimate is not None and out.estimate.depth_m == pytest.approx(1.0, abs=0.01)
+
+
+def test_stuck_sensor_counts_as_stale_when_enabled() -> None:
+    cfg = dataclasses.replace(AutopilotConfig(), failsafe=FailsafeParams(stuck_timeout_s=0.3))
+    ap = DepthAutopilot(cfg)
+    for k in range(100):  # a noisy sensor never repeats a float bit for bit
+        ap.step(0.01 * k, _p(1.0 + 1e-4 * (k % 7)))
+    ap.arm()
+    steps = [ap.step(1.0 + 0.01 * k, _p(1.5)) for k in range(60)]  # stuck at one value
+    first = next(i for i, s in enumerate(steps) if Failsafe.SENSOR in s.failsafe)
+    assert first * 0.01 == pytest.approx(0.31, abs=0.015)
+    assert [e.text for e in steps[first].events] == ["failsafe: depth sensor stuck: zero_thrust"]
+    assert all(Failsafe.SENSOR in s.failsafe for s in steps[first:])  # no flapping on stuck samples
+    back = ap.step(1.6, _p(1.52))
+    assert back.failsafe is Failsafe.NONE
+    off = DepthAutopilot(AutopilotConfig())  # default: off (a noise-free sensor at rest repeats)
+    assert all(off.step(0.01 * k, _p(2.0)).failsafe is Failsafe.NONE for k in range(300))
