@@ -83,7 +83,9 @@ class ReferenceGovernor:
     """The virtual vehicle of eqs. (G1)-(G3); see the module docstring."""
 
     def __init__(self, params: GovernorParams, model: ModelParams) -> None:
-        require(params.thrust_budget_n <= model.thrust_limit_n,
+        # Only a running governor needs its budget under the thrust limit (AutopilotConfig checks
+        # the same rule): a disabled one may hold any budget (found by the fuzzer, docs/fuzzing.md).
+        require(not params.enabled or params.thrust_budget_n <= model.thrust_limit_n,
                 "governor thrust_budget_n must be <= model.thrust_limit_n")
         self.params = params
         self.model = model

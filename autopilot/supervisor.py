@@ -105,6 +105,8 @@ class Event:
 
 
 SEVERITY_CRITICAL, SEVERITY_WARNING, SEVERITY_NOTICE, SEVERITY_INFO = 2, 4, 5, 6
+MAX_STEP_S = 1.0
+"""A control step longer than this (simulated s) restarts estimation instead of predicting."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -151,6 +153,7 @@ class DepthAutopilot:
         """Mission items reached since the last step (drained into MISSION_ITEM_REACHED)."""
         self._next_waypoint = 0
         self._mission_complete = False
+        self._flying: Mission | None = None
 
     # -- commands (validated now, applied at the next step) ---------------------------------
 
@@ -245,9 +248,11 @@ class DepthAutopilot:
 
     def _track_mission(self, time_s: float) -> None:
         """MISSION_ITEM_REACHED / MISSION_CURRENT bookkeeping and the 'mission complete' event."""
-        if self.mode is not Mode.AUTO or self.mission is None or self._trajectory is None:
+        # The mission being flown, not self.mission: a new upload during AUTO replaces the latter
+        # while the old trajectory is still flown (found by the fuzzer, docs/fuzzing.md).
+        if self.mode is not Mode.AUTO or self._flying is None or self._trajectory is None:
             return
-        mission, traj = self.mission, self._trajectory
+        mission, traj = self._flying, self._trajectory
         while self._next_waypoint < len(mission.waypoints) and time_s >= traj.reached_s(self._next_waypoint):
             self.reached.append(mission.seq_of(self._next_waypoint))
             self._next_waypoint += 1
@@ -318,6 +323,7 @@ class DepthAutopilot:
                     self._events.append(Event(SEVERITY_WARNING, f"mission refused: {exc}"[:50]))
                     return
                 self.mission_started_s = time_s
+                self._flying = m
                 self._next_waypoint = 0
                 self._mission_complete = False
                 self.mission_seq = m.seq_of(0)
@@ -335,6 +341,12 @@ class DepthAutopilot:
         fs = self.config.failsafe
         dt_s = 0.0 if self._last_time_s is None else max(0.0, time_s - self._last_time_s)
         self._last_time_s = time_s
+        if dt_s > MAX_STEP_S:
+            # Simulated time jumped (a garbled or hostile time_usec): predicting over it would
+            # blow the filter's covariance up; start estimation afresh instead (fuzzer finding).
+            self._estimator = make_estimator(self.config.estimator, self.config.model)
+            self._governor.reset()
+            dt_s = 0.0
         if pressure_pa is not None and math.isfinite(pressure_pa):
             self._last_sample_s = time_s
             if pressure_pa != self._last_pressure_pa:

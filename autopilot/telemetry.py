@@ -157,7 +157,9 @@ class TelemetryScheduler:
                  temperature_c: float, errors_comm: int, mission_seq: int = 0,
                  signing_rejects: int = 0) -> list[Any]:
         mav, out = self.mav, []
-        ms = time_usec // 1000
+        ms = (time_usec // 1000) & 0xFFFF_FFFF  # time_boot_ms is uint32: wraps after 49.7 days
+        temp_cdeg = round(temperature_c * 100) if math.isfinite(temperature_c) else 0
+        temp_cdeg = max(-32768, min(32767, temp_cdeg))  # int16 on the wire
         ids = STREAM_IDS
         est, ref, ctl = step.estimate, step.reference, step.output
         nan = math.nan
@@ -169,8 +171,7 @@ class TelemetryScheduler:
             out.append(mav.local_position_ned_encode(ms, 0.0, 0.0, est.depth_m, 0.0, 0.0,
                                                      est.heave_rate_m_s))
         if self._due(ids["SCALED_PRESSURE"], time_usec) and pressure_pa is not None:
-            out.append(mav.scaled_pressure_encode(ms, pressure_pa / 100.0, 0.0,
-                                                  round(temperature_c * 100)))
+            out.append(mav.scaled_pressure_encode(ms, pressure_pa / 100.0, 0.0, temp_cdeg))
         if self._due(ids["POSITION_TARGET_LOCAL_NED"], time_usec) and ref is not None:
             out.append(mav.position_target_local_ned_encode(
                 ms, mavlink.MAV_FRAME_LOCAL_NED, _TARGET_MASK, 0.0, 0.0, ref.depth_m, 0.0, 0.0,
