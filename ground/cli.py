@@ -234,12 +234,15 @@ def _vehicle_commands(sub: Any) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from depthpilot.signing import SigningKeyError
     from depthpilot.zenoh_link import ZenohLinkError
+    from ground.mission_client import MissionClientError
+    from ground.mission_files import MissionFileError
     from ground.vehicle import GroundError
 
     try:
         return int(args.func(args))
-    except (GroundError, ZenohLinkError) as exc:
+    except (GroundError, ZenohLinkError, MissionFileError, MissionClientError, SigningKeyError) as exc:
         print(f"depthpilot-ground: {exc}", file=sys.stderr)
         return 1
     except ConfigError as exc:

@@ -246,8 +246,10 @@ def test_autopilot_restart_restores_mission_and_params_and_comes_back_disarmed(t
         _cli_ok(port, "param", "set", "SMC_K", "15")
         _cli_ok(port, "arm")
         stack.kill_autopilot()  # SIGKILL: nothing is flushed on the way out
+        restarted = time.monotonic()
         stack.start_autopilot()
         _wait_for_vehicle(port)
+        assert time.monotonic() - restarted < 15.0  # back on the network (measured here: ~2 s)
         back = tmp_path / "back.txt"
         _cli_ok(port, "mission", "download", str(back))
         from ground.mission_files import load_mission_file
@@ -285,3 +287,23 @@ def test_ground_killed_mid_upload_leaves_the_old_mission(live_stack: tuple[Stack
     from ground.mission_files import load_mission_file
 
     assert load_mission_file(back) == load_mission_file(old)
+
+
+@pytest.mark.parametrize("args", [
+    ("mission", "upload", "/nonexistent/dive.toml"),
+    ("mission", "upload", "__BROKEN__"),
+    ("analyze", "/nonexistent/x.tlog"),
+    ("log", "/nonexistent/dir/x.tlog", "--duration", "1"),
+    ("param", "set", "SMC_K", "--signing-key", "/nonexistent.key", "1"),
+])
+def test_bad_cli_inputs_are_one_line_nonzero_and_send_nothing(args: tuple[str, ...], tmp_path: Path) -> None:
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[mission\n")
+    args = tuple(str(broken) if a == "__BROKEN__" else a for a in args)
+    port = free_tcp_port()  # no vehicle there: nothing can be sent, and the error must come first
+    proc = ground(port, *args, "--timeout", "0.5") if args[0] != "analyze" else subprocess.run(
+        [sys.executable, "-m", "ground", *args], capture_output=True, text=True, timeout=60, check=False)
+    assert proc.returncode == 1, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("depthpilot-ground: ") and "Traceback" not in proc.stderr
+    assert "no vehicle" not in lines[0]  # refused before any connection was tried
