@@ -242,11 +242,13 @@ def record_tlog(options: ZenohOptions, path: Path, *, sysid: int | None, duratio
     start = time.monotonic()
     end = start + duration_s if duration_s else float("inf")
 
+    gap = {"last": None, "max": 0.0}
+
     def line() -> str:
         c = writer.counter
         elapsed = max(1e-9, time.monotonic() - start)
         return (f"{path}: {c.frames} frames, {c.frames / elapsed:.0f} frames/s, "
-                f"{c.lost} lost (sequence gaps), {c.bad} bad")
+                f"{c.lost} lost (sequence gaps), {c.bad} bad, longest silence {gap['max']:.2f} s")
 
     console = Console(stderr=True)
     try:
@@ -256,6 +258,10 @@ def record_tlog(options: ZenohOptions, path: Path, *, sysid: int | None, duratio
             while not finished and time.monotonic() < end and not (stop is not None and stop()):
                 for _, frame in link.samples(0.05):
                     writer.write(frame)
+                    arrived = time.monotonic()
+                    if gap["last"] is not None:
+                        gap["max"] = max(gap["max"], arrived - gap["last"])
+                    gap["last"] = arrived
                     if stop_after is not None and stop_after(frame):
                         finished = True
                         break
@@ -275,7 +281,7 @@ def record_tlog(options: ZenohOptions, path: Path, *, sysid: int | None, duratio
     elapsed = time.monotonic() - start
     c = writer.counter
     return {"frames": c.frames, "rate_hz": c.frames / elapsed if elapsed else 0.0, "lost": c.lost,
-            "bad": c.bad, "duration_s": elapsed}
+            "bad": c.bad, "duration_s": elapsed, "longest_silence_s": gap["max"]}
 
 
 def cmd_log(args: argparse.Namespace) -> int:
@@ -286,5 +292,6 @@ def cmd_log(args: argparse.Namespace) -> int:
         raise GroundError(f"{path.parent}: no such directory")
     result = record_tlog(zenoh_options(args), path, sysid=args.sysid, duration_s=args.duration)
     print(f"{path}: {result['frames']} frames in {result['duration_s']:.1f} s "
-          f"({result['rate_hz']:.0f}/s), {result['lost']} lost")
+          f"({result['rate_hz']:.0f}/s), {result['lost']} lost, longest silence "
+          f"{result['longest_silence_s']:.2f} s")
     return 0

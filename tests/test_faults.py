@@ -179,4 +179,6 @@ def test_router_restart_logging_continues_and_the_gap_is_measured(tmp_path: Path
     around = wall[(wall > killed - 1.0) & (wall < killed + 5.0)]
     gap_s = float(np.max(np.diff(around)))
     assert result["lost"] == data.lost_frames  # what the live line reported is what the file shows
+    # The logger reports the longest silence it saw; it covers the router outage measured here.
+    assert gap_s - 0.05 <= result["longest_silence_s"] < 5.0
     assert gap_s < 5.0 and data.lost_frames < 500  # measured here: gap 0.17 s, 0 frames lost
