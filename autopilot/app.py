@@ -20,33 +20,31 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from autopilot.commands import addressed_to, handle_command_long, handle_position_target
+from autopilot.commands import handle_command_long, handle_position_target
 from autopilot.config import AutopilotConfig
-from autopilot.mission_items import MissionItem, MissionItemError, MissionResult, items_to_mission
 from autopilot.mission_protocol import MissionServer
 from autopilot.mission_store import load_mission_file, save_mission_file
 from autopilot.params import PARAM_MESSAGES, ParamStore, handle_param_message
-from autopilot.supervisor import (
-    SEVERITY_WARNING,
-    AutopilotStep,
-    CommandRefusedError,
-    DepthAutopilot,
-    Event,
-    Failsafe,
-    Mission,
-    Mode,
-    boot,
-)
-from autopilot.telemetry import TelemetryRates, TelemetryScheduler, base_mode, heartbeat
-from depthpilot.link import MavEndpoint, mavlink
+from autopilot.supervisor import CommandRefusedError, DepthAutopilot, Event, Failsafe, Mission, Mode, boot
+from autopilot.telemetry import TelemetryRates, TelemetryScheduler, heartbeat
+from depthpilot.debug_arrays import SIM_TRUTH
+from depthpilot.files import PersistError
+from depthpilot.link import MavEndpoint, open_endpoint
+from depthpilot.missions import MissionItem, MissionItemError, MissionResult, decode_items
 from depthpilot.wire import (
+    ACTUATOR_CHANNELS,
     AUTOPILOT_COMPID,
     HEAVE_CHANNEL,
     HIL_ACTUATOR_LOCKSTEP,
     HIL_SENSOR_ABS_PRESSURE,
     HIL_SENSOR_RESET,
-    SIM_TRUTH_NAME,
+    USEC_PER_S,
+    Severity,
+    addressed_to,
+    base_mode,
+    statustext_bytes,
     thrust_n_to_wire_control,
+    usec_to_s,
     wire_hpa_to_pressure_pa,
 )
 from depthpilot.zenoh_link import ZenohOptions, ZenohVehicleEndpoint
@@ -78,24 +76,34 @@ class AutopilotOptions:
 
 
 class AutopilotApp:
-    """One autopilot process; :meth:`run_once` handles whatever arrived within ``timeout_s``."""
+    """One autopilot process; :meth:`run_once` handles whatever arrived within ``timeout_s``.
 
-    def __init__(self, config: AutopilotConfig, options: AutopilotOptions) -> None:
+    ``sim_link`` and ``ground_links`` replace the links opened from ``options`` (the fuzz harness
+    and tests inject :class:`~depthpilot.link.MemoryTransport` endpoints, so they run this class's
+    own dispatch).
+    """
+
+    def __init__(self, config: AutopilotConfig, options: AutopilotOptions, *,
+                 sim_link: MavEndpoint | None = None, ground_links: list[Any] | None = None) -> None:
         self.config = config
         self.options = options
         self.params = ParamStore(config, options.telemetry, options.params_file)
         config = self.config = self.params.config  # saved parameters apply from the start
         self._param_changes = self.params.change_count
         self.core: DepthAutopilot = boot(config, options.mission, arm=options.arm, mode=options.mode)
-        self.sim = MavEndpoint(options.sim_url, sysid=options.sysid, compid=AUTOPILOT_COMPID)
+        self.sim = sim_link or open_endpoint(options.sim_url, sysid=options.sysid, compid=AUTOPILOT_COMPID)
         self.links: list[Any] = []
         """Ground links (Zenoh, plain MAVLink): telemetry goes to all, requests come from any."""
-        if options.zenoh is not None:
-            self.links.append(ZenohVehicleEndpoint(options.zenoh, sysid=options.sysid,
-                                                   compid=AUTOPILOT_COMPID, signing_key=options.signing_key))
-        if options.gcs_url:
-            self.links.append(MavEndpoint(options.gcs_url, sysid=options.sysid, compid=AUTOPILOT_COMPID,
-                                          signing_key=options.signing_key))
+        if ground_links is not None:
+            self.links.extend(ground_links)
+        else:
+            if options.zenoh is not None:
+                self.links.append(ZenohVehicleEndpoint(options.zenoh, sysid=options.sysid,
+                                                       compid=AUTOPILOT_COMPID,
+                                                       signing_key=options.signing_key))
+            if options.gcs_url:
+                self.links.append(open_endpoint(options.gcs_url, sysid=options.sysid,
+                                                compid=AUTOPILOT_COMPID, signing_key=options.signing_key))
         # A message is built once (with this encoder) and packed by each link with its own seq.
         self.mav = self.sim.mav
         self.telemetry = TelemetryScheduler(self.mav, self.params.telemetry, config.model.full_thrust_n)
@@ -105,14 +113,13 @@ class AutopilotApp:
                                       commit=self._commit_mission, items=saved)
         if saved and options.mission is None:
             try:
-                self.core.set_mission(items_to_mission(saved, config.depth_limit_m))
+                self.core.set_mission(Mission.from_legs(decode_items(saved, config.depth_limit_m)))
             except (MissionItemError, CommandRefusedError) as exc:
                 self.core.drain_events()
-                self._boot_events = [Event(SEVERITY_WARNING, f"saved mission refused: {exc}"[:50])]
+                self._boot_events = [Event(Severity.WARNING, f"saved mission refused: {exc}"[:50])]
         self._mission_link: Any = None
-        self.period_usec = round(1e6 / config.control_rate_hz)
+        self.period_usec = round(USEC_PER_S / config.control_rate_hz)
         self.command = 0.0
-        self.last_step: AutopilotStep | None = None
         self._next_control_usec: int | None = None
         self._last_time_usec: int | None = None
         self._pending_pressure_pa: float | None = None
@@ -123,7 +130,8 @@ class AutopilotApp:
         self._link_lost = False
         self._last_heartbeat = -math.inf
         self.steps = 0
-        self._answer = self.sim.mav.hil_actuator_controls_encode(0, [0.0] * 16, 0, HIL_ACTUATOR_LOCKSTEP)
+        self._answer = self.sim.mav.hil_actuator_controls_encode(0, [0.0] * ACTUATOR_CHANNELS, 0,
+                                                                 HIL_ACTUATOR_LOCKSTEP)
         self.stop = False
 
     # -- output ----------------------------------------------------------------------------------
@@ -135,7 +143,7 @@ class AutopilotApp:
 
     def _announce(self, events: list[Event]) -> None:
         for event in events:
-            self.publish(self.mav.statustext_encode(event.severity, event.text.encode()[:50]))
+            self.publish(self.mav.statustext_encode(event.severity, statustext_bytes(event.text)))
 
     def _heartbeat(self, now: float) -> None:
         if now - self._last_heartbeat >= 1.0:
@@ -163,9 +171,8 @@ class AutopilotApp:
             self._next_control_usec = t_usec + self.period_usec
             pressure = self._pending_pressure_pa
             self._pending_pressure_pa = None
-            step = self.core.step(t_usec / 1e6, pressure)
+            step = self.core.step(usec_to_s(t_usec), pressure)
             self.steps += 1
-            self.last_step = step
             self.command = thrust_n_to_wire_control(step.thrust_n, self.config.model.full_thrust_n)
         # Answer first: the simulator is waiting on it (lockstep); telemetry can follow.
         answer = self._answer  # one object, refilled: packing is the cost that remains
@@ -191,7 +198,7 @@ class AutopilotApp:
             if self._last_sim_wall is not None and self._last_time_usec is not None:
                 # Simulated seconds per wall second over the last messages: > 2 means lockstep
                 # flat out, where busy-polling pays; ~1 means real time, where it only burns CPU.
-                sim_gap_s = max(0.0, (msg.time_usec - self._last_time_usec) / 1e6)
+                sim_gap_s = max(0.0, usec_to_s(msg.time_usec - self._last_time_usec))
                 ratio = min(sim_gap_s / max(now - self._last_sim_wall, 1e-6), 1000.0)
                 self._sim_speed += 0.1 * (ratio - self._sim_speed)
             self._last_sim_wall = now
@@ -199,7 +206,7 @@ class AutopilotApp:
                 self._link_lost = False
             self._on_hil_sensor(msg)
         elif mtype == "HIL_STATE_QUATERNION" or (
-                mtype == "DEBUG_FLOAT_ARRAY" and msg.name.encode() == SIM_TRUTH_NAME):
+                mtype == "DEBUG_FLOAT_ARRAY" and msg.name == SIM_TRUTH.name):
             self.publish(msg)  # ground truth: forwarded for logs, never used for control
         elif mtype == "STATUSTEXT":
             self.publish(msg)
@@ -246,22 +253,29 @@ class AutopilotApp:
         elif mtype == "COMMAND_LONG":
             link.send(handle_command_long(self.core, self.telemetry, self.mav, msg))
         elif mtype == "SET_POSITION_TARGET_LOCAL_NED" and not handle_position_target(self.core, msg):
-            self._announce([Event(SEVERITY_WARNING, f"guided depth {msg.z:.2f} m refused"[:50])])
+            self._announce([Event(Severity.WARNING, f"guided depth {msg.z:.2f} m refused"[:50])])
 
     def _commit_mission(self, items: tuple[MissionItem, ...]) -> None:
-        """MissionServer callback: validate and install (raises MissionItemError to refuse)."""
-        if not items:
-            self.core.clear_mission()
-            if self.options.mission_file is not None:
-                save_mission_file(self.options.mission_file, ())
-            return
-        mission = items_to_mission(items, self.config.depth_limit_m)
-        try:
-            self.core.set_mission(mission)
-        except CommandRefusedError as exc:
-            raise MissionItemError(0, MissionResult.DENIED, str(exc)) from None
+        """MissionServer callback: validate, save, then install; raises MissionItemError to refuse.
+
+        Saving comes before installing, so a failed write refuses the upload (MAV_MISSION_ERROR)
+        with the core, the mission server and the file all still on the old mission.
+        """
+        mission = Mission.from_legs(decode_items(items, self.config.depth_limit_m)) if items else None
+        if mission is not None:
+            try:
+                self.core.check_mission(mission)
+            except CommandRefusedError as exc:
+                raise MissionItemError(0, MissionResult.DENIED, str(exc)) from None
         if self.options.mission_file is not None:
-            save_mission_file(self.options.mission_file, items)
+            try:
+                save_mission_file(self.options.mission_file, items)
+            except PersistError as exc:
+                raise MissionItemError(0, MissionResult.ERROR, f"not saved: {exc}") from None
+        if mission is None:
+            self.core.clear_mission()
+        else:
+            self.core.set_mission(mission)
 
     def _on_mission_message(self, link: Any, msg: Any) -> None:
         before = self.missions.current_seq
@@ -271,8 +285,8 @@ class AutopilotApp:
         if self.missions.current_seq != before and self.missions.items:
             # MISSION_SET_CURRENT: AUTO (re)starts from that item.
             with contextlib.suppress(MissionItemError, CommandRefusedError):
-                self.core.set_mission(items_to_mission(self.missions.items, self.config.depth_limit_m,
-                                                       from_seq=self.missions.current_seq))
+                self.core.set_mission(Mission.from_legs(decode_items(
+                    self.missions.items, self.config.depth_limit_m, from_seq=self.missions.current_seq)))
 
     def _apply_params(self) -> None:
         """Parameters changed: new settings take effect from the next control step."""
@@ -294,4 +308,4 @@ class AutopilotApp:
             link.close()
 
 
-__all__ = ["AutopilotApp", "AutopilotOptions", "mavlink"]
+__all__ = ["AutopilotApp", "AutopilotOptions"]

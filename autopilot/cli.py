@@ -11,13 +11,12 @@ from pathlib import Path
 
 from autopilot.app import AutopilotApp, AutopilotOptions
 from autopilot.config import AutopilotConfig, autopilot_config_from_toml
-from autopilot.control.base import ControllerKind
-from autopilot.estimator import EstimatorKind
 from autopilot.mission_store import MissionFileCorruptError
 from autopilot.params import ParamError
+from autopilot.registry import CONTROLLERS, ESTIMATORS, ControllerKind, EstimatorKind
 from autopilot.supervisor import Mission, Mode
 from autopilot.telemetry import TelemetryRates
-from depthpilot.config import ConfigError
+from depthpilot.config import ConfigError, evolve
 from depthpilot.link import LinkError
 from depthpilot.presets import PRESETS, config_document
 from depthpilot.process import fail, on_termination
@@ -30,7 +29,8 @@ MODES = {"depth_hold": Mode.DEPTH_HOLD, "auto": Mode.AUTO, "guided": Mode.GUIDED
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=PROG, description="Depth autopilot (ASMC / SMC / PID) over MAVLink.")
+    p = argparse.ArgumentParser(prog=PROG, description="Depth autopilot over MAVLink (controllers: "
+                                + ", ".join(c.name for c in CONTROLLERS) + ").")
     p.add_argument("--config", type=Path, help="TOML file; its [autopilot] table is used")
     p.add_argument("--preset", choices=PRESETS, help="start from a shipped preset")
     p.add_argument("--sim", default=AUTOPILOT_SIM_URL_DEFAULT,
@@ -49,8 +49,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "params-<sysid>.json, i.e. ~/.local/state/...); 'none' to not persist. The "
                         "accepted mission is saved next to it (mission-<sysid>.json)")
     p.add_argument("--sysid", type=int, default=VEHICLE_SYSID_DEFAULT)
-    p.add_argument("--controller", choices=[k.value for k in ControllerKind])
-    p.add_argument("--estimator", choices=[k.value for k in EstimatorKind])
+    p.add_argument("--controller", choices=[c.name for c in CONTROLLERS],
+                   help="; ".join(f"{c.name}: {c.summary}" for c in CONTROLLERS))
+    p.add_argument("--estimator", choices=[e.name for e in ESTIMATORS],
+                   help="; ".join(f"{e.name}: {e.summary}" for e in ESTIMATORS))
     p.add_argument("--arm", action="store_true", help="arm at the first depth estimate")
     p.add_argument("--mode", choices=sorted(MODES), help="mode to enter once armed")
     p.add_argument("--mission", help="mission to load: 'paper' (the paper's trajectory)")
@@ -81,7 +83,7 @@ def config_from_args(args: argparse.Namespace) -> AutopilotConfig:
     if args.controller:
         config = dataclasses.replace(config, controller=ControllerKind(args.controller))
     if args.estimator:
-        config = dataclasses.replace(config, estimator=dataclasses.replace(
+        config = dataclasses.replace(config, estimator=evolve(
             config.estimator, kind=EstimatorKind(args.estimator)))
     return config
 

@@ -16,39 +16,38 @@ from typing import Any
 
 from autopilot.supervisor import CommandRefusedError, DepthAutopilot, Mode, Refusal
 from autopilot.telemetry import TelemetryScheduler
-from depthpilot.link import mavlink
+from depthpilot.dialect import mavlink
+from depthpilot.wire import ARM_PARAM, DISARM_PARAM
 
 _RESULT = {Refusal.DENIED: mavlink.MAV_RESULT_DENIED,
            Refusal.TEMPORARILY_REJECTED: mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
            Refusal.INVALID: mavlink.MAV_RESULT_DENIED}
 
-SUPPORTED = (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_CMD_DO_SET_MODE,
-             mavlink.MAV_CMD_MISSION_START, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL)
 
-
-def addressed_to(msg: Any, sysid: int, compid: int) -> bool:
-    """True for messages whose target ids are ours or broadcast (0)."""
-    ts = getattr(msg, "target_system", 0)
-    tc = getattr(msg, "target_component", 0)
-    return ts in (0, sysid) and tc in (0, compid)
+def _whole(value: float) -> int | None:
+    """``value`` as an integer if it is a finite whole number (MAVLink sends integers as floats)."""
+    if not math.isfinite(value) or value != round(value):
+        return None
+    return int(value)
 
 
 def _command(core: DepthAutopilot, telemetry: TelemetryScheduler, msg: Any) -> int:
     cmd = msg.command
     p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
     if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
-        if p[0] == 1.0:
+        if p[0] == ARM_PARAM:
             core.arm()
-        elif p[0] == 0.0:
+        elif p[0] == DISARM_PARAM:
             core.disarm()
         else:
             return mavlink.MAV_RESULT_DENIED
         return mavlink.MAV_RESULT_ACCEPTED
     if cmd == mavlink.MAV_CMD_DO_SET_MODE:
-        if not (int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) or not math.isfinite(p[1]):
+        flags, number = _whole(p[0]), _whole(p[1])
+        if flags is None or number is None or not flags & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return mavlink.MAV_RESULT_DENIED
         try:
-            mode = Mode(int(p[1]))
+            mode = Mode(number)
         except ValueError:
             return mavlink.MAV_RESULT_DENIED
         core.set_mode(mode)
@@ -57,7 +56,8 @@ def _command(core: DepthAutopilot, telemetry: TelemetryScheduler, msg: Any) -> i
         core.set_mode(Mode.AUTO)
         return mavlink.MAV_RESULT_ACCEPTED
     if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-        if not math.isfinite(p[0]) or not telemetry.set_interval(int(p[0]), p[1]):
+        msg_id = _whole(p[0])
+        if msg_id is None or not telemetry.set_interval(msg_id, p[1]):
             return mavlink.MAV_RESULT_DENIED
         return mavlink.MAV_RESULT_ACCEPTED
     return mavlink.MAV_RESULT_UNSUPPORTED
@@ -81,7 +81,7 @@ def handle_position_target(core: DepthAutopilot, msg: Any) -> bool:
     if msg.coordinate_frame != mavlink.MAV_FRAME_LOCAL_NED or msg.type_mask & GUIDED_Z_ONLY:
         return False
     try:
-        core.set_guided_depth(float(msg.z))
+        core.set_guided_depth(msg.z)
     except CommandRefusedError:
         return False
     return True

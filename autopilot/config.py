@@ -1,18 +1,20 @@
-"""Autopilot configuration: the ``[autopilot]`` table of a TOML config or preset."""
+"""Autopilot configuration: the ``[autopilot]`` table of a TOML config or preset.
+
+:class:`AutopilotSettings` holds what every autopilot has; :data:`AutopilotConfig` adds one
+section per controller of the registry (``[autopilot.smc]``, ``[autopilot.asmc]``...), generated
+from ``autopilot/registry.py``, so a new controller needs no edit here.
+"""
 
 from __future__ import annotations
 
 import enum
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from autopilot.control.asmc import AdaptiveSlidingModeController, AsmcParams
-from autopilot.control.base import ControllerKind, DepthController, ModelParams
-from autopilot.control.pid import PidCascadeController, PidParams
-from autopilot.control.smc import SlidingModeController, SmcParams
-from autopilot.estimator import EstimatorParams
+from autopilot.control.base import ModelParams
 from autopilot.governor import GovernorParams
+from autopilot.registry import DEFAULT_CONTROLLER, ControllerKind, EstimatorConfig, autopilot_config_class
 from autopilot.trajectory import TrajectoryLimits
 from depthpilot.config import from_mapping, require
 
@@ -49,16 +51,14 @@ class FailsafeParams:
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
-class AutopilotConfig:
-    """Estimator, controller choice and gains, trajectory limits and loop rate."""
+class AutopilotSettings:
+    """Estimator, controller choice, trajectory limits, failsafes and loop rate (the controllers'
+    sections are added by :data:`AutopilotConfig`)."""
 
     control_rate_hz: float = 100.0
-    controller: ControllerKind = ControllerKind.ASMC
+    controller: ControllerKind = DEFAULT_CONTROLLER
     model: ModelParams = field(default_factory=ModelParams)
-    smc: SmcParams = field(default_factory=SmcParams)
-    asmc: AsmcParams = field(default_factory=AsmcParams)
-    pid: PidParams = field(default_factory=PidParams)
-    estimator: EstimatorParams = field(default_factory=EstimatorParams)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     governor: GovernorParams = field(default_factory=GovernorParams)
     """Reference governor between the mission and the controller (docs/tuned.md); off by default."""
     trajectory: TrajectoryLimits = field(default_factory=TrajectoryLimits)
@@ -73,14 +73,21 @@ class AutopilotConfig:
                 "governor thrust_budget_n must be <= model thrust_limit_n")
 
 
-def make_controller(config: AutopilotConfig, kind: ControllerKind | None = None) -> DepthController:
-    """Build the controller ``kind`` (default: ``config.controller``)."""
-    kind = kind or config.controller
-    if kind is ControllerKind.SMC:
-        return SlidingModeController(config.smc, config.model)
-    if kind is ControllerKind.ASMC:
-        return AdaptiveSlidingModeController(config.asmc, config.model)
-    return PidCascadeController(config.pid, config.model)
+if TYPE_CHECKING:
+    class AutopilotConfig(AutopilotSettings):
+        """The autopilot config: :class:`AutopilotSettings` plus ``<controller>: <params>`` sections.
+
+        (The type checker's view; the class is generated below. Copy with
+        :func:`depthpilot.config.evolve`.)
+        """
+
+        def __init__(self, **fields: Any) -> None: ...
+
+        def __getattr__(self, name: str) -> Any: ...
+else:
+    AutopilotConfig = autopilot_config_class(AutopilotSettings)
+    AutopilotConfig.__doc__ = ("The autopilot config: AutopilotSettings plus one section per "
+                               "controller of the registry (``config.smc``, ``config.asmc``...).")
 
 
 def autopilot_config_from_toml(doc: Mapping[str, Any]) -> AutopilotConfig:

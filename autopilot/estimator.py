@@ -27,7 +27,8 @@ Two estimators share one interface (:class:`DepthEstimator`):
   or on the Kalman filter's depth (``"kalman"``, the cascade, which keeps the filter's gating).
 
 Time is injected: ``update(dt_s, pressure_pa)`` never reads a clock. Estimators that use the
-input expose ``set_thrust(thrust_n)``; the others accept and ignore it.
+input expose ``set_thrust(thrust_n)``; the others accept and ignore it. The kinds and their
+config sections are listed once, in ``autopilot/registry.py``.
 """
 
 from __future__ import annotations
@@ -43,18 +44,10 @@ from filterpy.kalman import KalmanFilter
 from scipy.linalg import solve_discrete_are
 
 from autopilot.control.base import ModelParams
+from autopilot.tunable import tunable
 from autopilot.types import StateEstimate
 from depthpilot.config import require
-
-STANDARD_GRAVITY_M_S2 = 9.80665
-
-
-class EstimatorKind(enum.Enum):
-    """Which estimator the autopilot runs."""
-
-    KALMAN = "kalman"
-    NONE = "none"
-    ESO = "eso"
+from depthpilot.wire import STANDARD_ATMOSPHERE_PA, STANDARD_GRAVITY_M_S2
 
 
 class EsoSource(enum.Enum):
@@ -70,9 +63,11 @@ class EsoSource(enum.Enum):
 class EsoParams:
     """Extended state observer (``kind = "eso"``), eqs. (E1)-(E3) of docs/tuned.md."""
 
-    bandwidth_rad_s: float = 2.0
+    bandwidth_rad_s: float = field(default=2.0, metadata=tunable(
+        "BW", 0.01, 20, "rad/s", "ESO triple-pole bandwidth w_o"))
     """w_o (rad/s): the observer's triple pole; gains 3 w_o, 3 w_o^2, w_o^3."""
-    source: EsoSource = EsoSource.PRESSURE
+    source: EsoSource = field(default=EsoSource.PRESSURE, metadata=tunable(
+        "SRC", 0, 1, "", "ESO corrects on the pressure depth or on the Kalman depth (cascade)"))
 
     def __post_init__(self) -> None:
         require(0 < self.bandwidth_rad_s <= 20, "eso bandwidth_rad_s must be in (0, 20]")
@@ -80,9 +75,12 @@ class EsoParams:
 
 @dataclass(frozen=True, kw_only=True, slots=True)
 class EstimatorParams:
-    """Estimator settings (also the pressure-to-depth conversion)."""
+    """Settings every estimator shares (also the pressure-to-depth conversion).
 
-    kind: EstimatorKind = EstimatorKind.KALMAN
+    The config's ``[autopilot.estimator]`` table is :data:`autopilot.registry.EstimatorConfig`:
+    these fields plus ``kind`` and each estimator's own section (``eso``).
+    """
+
     measurement_noise_m: float = 0.02
     """sigma_z (m): the sensor's noise in metres of water; R = sigma_z^2."""
     jerk_psd_m2_s5: float = 3e-4
@@ -95,10 +93,8 @@ class EstimatorParams:
     """Consecutive rejected samples after which the filter re-initializes on the measurement."""
     water_density_kg_m3: float = 1025.0
     gravity_m_s2: float = STANDARD_GRAVITY_M_S2
-    atmospheric_pa: float = 101_325.0
+    atmospheric_pa: float = STANDARD_ATMOSPHERE_PA
     """Surface pressure (Pa) subtracted before converting to depth."""
-    eso: EsoParams = field(default_factory=EsoParams)
-    """Observer settings, used when ``kind = "eso"``."""
 
     def __post_init__(self) -> None:
         require(self.measurement_noise_m > 0, "measurement_noise_m must be > 0")
@@ -307,11 +303,12 @@ class ExtendedStateObserver:
     With source ``kalman`` the filter gates and the observer corrects on its depth.
     """
 
-    def __init__(self, params: EstimatorParams, model: ModelParams) -> None:
+    def __init__(self, params: EstimatorParams, eso: EsoParams, model: ModelParams) -> None:
         self.params = params
+        self.eso = eso
         self.model = model
-        self._kalman = KalmanDepthEstimator(params) if params.eso.source is EsoSource.KALMAN else None
-        w_o = params.eso.bandwidth_rad_s
+        self._kalman = KalmanDepthEstimator(params) if eso.source is EsoSource.KALMAN else None
+        w_o = eso.bandwidth_rad_s
         self._gains = (3.0 * w_o, 3.0 * w_o * w_o, w_o ** 3)
         self.rejected_count = 0
         self._initialized = False
@@ -379,14 +376,3 @@ class ExtendedStateObserver:
         self._estimate = StateEstimate(self.depth_m, self.rate_m_s, self._accel_m_s2(),
                                        self.disturbance_m_s2)
         return self._estimate
-
-
-def make_estimator(params: EstimatorParams, model: ModelParams | None = None) -> DepthEstimator:
-    """Build the estimator ``params.kind`` names (``eso`` needs the nominal ``model``)."""
-    if params.kind is EstimatorKind.KALMAN:
-        return KalmanDepthEstimator(params)
-    if params.kind is EstimatorKind.ESO:
-        require(model is not None, "the eso estimator needs the controller's nominal model")
-        assert model is not None
-        return ExtendedStateObserver(params, model)
-    return FiniteDifferenceEstimator(params)

@@ -109,7 +109,7 @@ class ReferenceGovernor:
         self.depth_m = estimate.depth_m
         self.rate_m_s = estimate.heave_rate_m_s
 
-    def update(self, reference: Reference, estimate: StateEstimate, dt_s: float) -> Reference:
+    def update(self, dt_s: float, estimate: StateEstimate, reference: Reference) -> Reference:
         """Advance the virtual vehicle by ``dt_s`` under the held u_r; the governed reference."""
         p, m = self.params, self.model
         if not p.enabled:

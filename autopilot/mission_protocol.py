@@ -16,8 +16,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
-from autopilot.mission_items import HOME_SEQ, MissionItem, MissionItemError, MissionResult
-from depthpilot.link import mavlink
+from depthpilot.dialect import mavlink
+from depthpilot.missions import HOME_SEQ, NO_MISSION_TOTAL, MissionItem, MissionItemError, MissionResult
+from depthpilot.wire import Severity, addressed_to, statustext_bytes
 
 CommitFn = Callable[[tuple[MissionItem, ...]], None]
 """Validate and install a complete item list (empty for a clear); raise MissionItemError to refuse."""
@@ -26,8 +27,6 @@ Partner = tuple[int, int]
 """(system id, component id) of a ground station."""
 
 _MISSION = mavlink.MAV_MISSION_TYPE_MISSION
-NO_MISSION_TOTAL = 0xFFFF
-"""MISSION_CURRENT.total when no mission is stored."""
 
 
 @dataclass(kw_only=True, slots=True)
@@ -112,11 +111,6 @@ class MissionServer:
 
     # -- input ---------------------------------------------------------------------------------
 
-    def _for_me(self, msg: Any) -> bool:
-        system = getattr(msg, "target_system", 0)
-        component = getattr(msg, "target_component", 0)
-        return system in (0, self.system_id) and component in (0, self.component_id)
-
     def _ack(self, partner: Partner, result: MissionResult, mission_type: int = _MISSION) -> Any:
         return self.mav.mission_ack_encode(partner[0], partner[1], int(result), mission_type)
 
@@ -125,13 +119,13 @@ class MissionServer:
                                                    _MISSION)
 
     def _statustext(self, text: str) -> Any:
-        return self.mav.statustext_encode(mavlink.MAV_SEVERITY_WARNING, text[:50].encode())
+        return self.mav.statustext_encode(Severity.WARNING, statustext_bytes(text))
 
     def handle(self, msg: Any, now_s: float) -> list[Any]:
         """Process one received message at ``now_s`` (s); return the messages to send."""
         kind = msg.get_type()
         handler = self._HANDLERS.get(kind)
-        if handler is None or not self._for_me(msg):
+        if handler is None or not addressed_to(msg, self.system_id, self.component_id):
             return []
         partner = (msg.get_srcSystem(), msg.get_srcComponent())
         mission_type = getattr(msg, "mission_type", _MISSION)

@@ -1,47 +1,51 @@
-"""The accepted mission on disk, so a restarted autopilot still has it (JSON, written atomically)."""
+"""The accepted mission on disk, so a restarted autopilot still has it (JSON, written durably).
+
+Format: ``{"version": 1, "items": [{MissionItem fields}, ...]}`` (home included). Writes go
+through :func:`depthpilot.files.write_json_atomic`: a failure raises
+:class:`~depthpilot.files.PersistError` and leaves the old file.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
-from autopilot.mission_items import MissionItem
+from depthpilot.files import write_json_atomic
+from depthpilot.missions import MissionItem, MissionItemError
 
 MISSION_FILE_VERSION = 1
 
 
 class MissionFileCorruptError(ValueError):
-    """The saved mission file cannot be read back."""
+    """The saved mission file cannot be read back (the message names the file and why)."""
 
 
 def save_mission_file(path: Path, items: Sequence[MissionItem]) -> None:
-    """Write ``items`` (home included) to ``path``: temp file in the same directory, then rename."""
-    doc = {"version": MISSION_FILE_VERSION, "items": [dataclasses.asdict(item) for item in items]}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(doc, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write ``items`` (home included) to ``path``; raises PersistError, the old file kept."""
+    write_json_atomic(path, {"version": MISSION_FILE_VERSION,
+                             "items": [dataclasses.asdict(item) for item in items]})
 
 
 def load_mission_file(path: Path) -> tuple[MissionItem, ...]:
-    """The saved items; () when there is no file. A corrupt file raises (nothing silent)."""
-    if not path.exists():
-        return ()
+    """The saved items; () when there is no file. Anything unreadable raises (nothing silent)."""
     try:
-        doc = json.loads(path.read_text())
-        if doc.get("version") != MISSION_FILE_VERSION:
-            raise ValueError(f"version {doc.get('version')!r}")
-        return tuple(MissionItem(**item) for item in doc["items"])
-    except (OSError, ValueError, TypeError, KeyError) as exc:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return ()
+    except (OSError, UnicodeDecodeError) as exc:
         raise MissionFileCorruptError(f"{path}: saved mission unreadable ({exc})") from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise MissionFileCorruptError(f"{path}: saved mission is not JSON ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("version") != MISSION_FILE_VERSION:
+        raise MissionFileCorruptError(f"{path}: expected an object with version {MISSION_FILE_VERSION}")
+    raw = doc.get("items")
+    if not isinstance(raw, list) or not all(isinstance(item, dict) for item in raw):
+        raise MissionFileCorruptError(f"{path}: expected 'items', a list of objects")
+    try:
+        return tuple(MissionItem(**item) for item in raw)
+    except (TypeError, ValueError, MissionItemError) as exc:
+        raise MissionFileCorruptError(f"{path}: bad saved item ({exc})") from None

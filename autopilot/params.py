@@ -2,13 +2,14 @@
 
 Pure logic, no sockets and no clock. Three parts:
 
-* :data:`PARAMS`, the registry: one :class:`ParamSpec` per tunable, with an ArduPilot-like name
+* :data:`PARAMS`, the table: one :class:`ParamSpec` per tunable, with an ArduPilot-like name
   (<= 16 characters, the MAVLink ``param_id`` limit), a dotted path into
   :class:`~autopilot.config.AutopilotConfig` or :class:`~autopilot.telemetry.TelemetryRates`, an
-  inclusive range, a unit and a description. Enum settings map explicit integer codes to the
-  Enum's *values* (strings), so the registry imports no Enum and a renamed member, like a renamed
-  field, is caught by ``tests/test_params.py`` (and by :class:`ParamStore` at construction), never
-  at import.
+  inclusive range, a unit and a description. The autopilot's own settings are listed here; each
+  controller's and estimator's come from the ``tunable`` fields of its params dataclass, prefixed
+  by its registry row (``autopilot/registry.py``), so adding a controller adds its parameters.
+  Enum settings map integer codes (definition order) to the Enum's *values*; CTRL_TYPE and
+  EST_TYPE codes are the registry positions.
 * :class:`ParamStore`: the values in force. ``set`` checks the range, then builds the new frozen
   config with :func:`depthpilot.config.replace_path`, so every dataclass rule (including
   cross-field ones such as eq. (15), lambda < alpha) also refuses; nothing changes on error.
@@ -26,24 +27,25 @@ docs/parameters.md holds :func:`markdown_table`'s output; a test keeps the two e
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import enum
 import json
 import math
-import os
 import re
-import struct
-import tempfile
-from collections.abc import Callable, Mapping, Sequence
+import typing
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from autopilot.config import AutopilotConfig
+from autopilot.registry import CONTROLLERS, ESTIMATORS
 from autopilot.telemetry import TelemetryRates
+from autopilot.tunable import tunables
 from depthpilot.config import ConfigError, replace_path
-from depthpilot.link import mavlink
+from depthpilot.dialect import mavlink
+from depthpilot.files import PersistError, write_json_atomic
+from depthpilot.wire import Severity, addressed_to, float32, statustext_bytes
 
 PARAM_FILE_VERSION = 1
 """``version`` field of the persisted JSON file."""
@@ -144,14 +146,6 @@ def _fmt(value: float) -> str:
     return f"{value:g}"
 
 
-def _f32(value: float) -> float:
-    """``value`` as the float32 the wire carries (inf beyond float32's range)."""
-    try:
-        return float(struct.unpack("<f", struct.pack("<f", value))[0])
-    except OverflowError:
-        return math.copysign(math.inf, value)
-
-
 _A, _T = ParamTarget.AUTOPILOT, ParamTarget.TELEMETRY
 
 
@@ -177,9 +171,28 @@ def _enum(name: str, path: str, values: Sequence[str], description: str) -> Para
                      max_value=len(values) - 1, unit="", description=description, choices=choices)
 
 
+def _section(prefix: str, path: str, cls: type) -> Iterator[ParamSpec]:
+    """The parameters of the ``tunable`` fields of dataclass ``cls``, living at ``path``."""
+    hints = typing.get_type_hints(cls)
+    for field_name, meta in tunables(cls):
+        name, full, hint = f"{prefix}_{meta.short_name}", f"{path}.{field_name}", hints[field_name]
+        if isinstance(hint, type) and issubclass(hint, enum.Enum):
+            values = [member.value for member in hint]
+            if (meta.min_value, meta.max_value) != (0, len(values) - 1):
+                raise ValueError(f"{name}: an Enum's range is 0 .. {len(values) - 1}")
+            yield _enum(name, full, values, meta.description)
+        elif hint is bool:
+            yield _bool(name, full, meta.description)
+        elif hint is int:
+            yield _int(name, full, int(meta.min_value), int(meta.max_value), meta.unit, meta.description)
+        else:
+            yield _real(name, full, meta.min_value, meta.max_value, meta.unit, meta.description,
+                        reboot=meta.reboot_required)
+
+
 PARAMS: tuple[ParamSpec, ...] = (
     # -- loop and controller choice
-    _enum("CTRL_TYPE", "controller", ("smc", "asmc", "pid"), "Depth controller"),
+    _enum("CTRL_TYPE", "controller", [c.name for c in CONTROLLERS], "Depth controller"),
     _real("LOOP_RATE_HZ", "control_rate_hz", 1, 1000, "Hz",
           "Control loop rate; the sensor rate must be a multiple", reboot=True),
     # -- nominal model and thrust
@@ -187,52 +200,10 @@ PARAMS: tuple[ParamSpec, ...] = (
     _real("MDL_DRAG", "model.drag_kg_m", 0, 100000, "kg/m", "Nominal quadratic drag c^ of eq. (1)"),
     _real("MOT_THR_LIM", "model.thrust_limit_n", 0.1, 10000, "N",
           "Thrust command saturation; at most the thruster full scale"),
-    # -- SMC, eqs. (2)-(7)
-    _real("SMC_K", "smc.gain_n", 0, 10000, "N", "SMC switching gain K"),
-    _real("SMC_PHI", "smc.boundary_layer_m_s", 0.0001, 100, "m/s", "SMC boundary-layer thickness phi"),
-    _real("SMC_LAMBDA", "smc.lambda_per_s", 0.001, 100, "1/s", "SMC sliding-surface slope lambda"),
-    _real("SMC_DCOMP", "smc.disturbance_compensation", 0, 1, "",
-          "SMC share kappa of the estimated mismatch force compensated (eq. C1); 0 off"),
-    _real("SMC_LPF", "smc.feedback_lowpass_s", 0, 10, "s",
-          "SMC feedback low-pass time constant tau (eq. C3); 0 off"),
-    # -- ASMC, eqs. (9)-(17)
-    _real("ASMC_LAMBDA", "asmc.lambda_per_s", 0.001, 100, "1/s",
-          "ASMC sliding-surface slope lambda; must be < ASMC_ALPHA (eq. 15)"),
-    _real("ASMC_ETA", "asmc.eta", 0.0001, 1000, "N/(m/s)", "ASMC eta of eq. (14), added to both gains"),
-    _real("ASMC_MU1", "asmc.mu_1", 0, 10000, "N/(m/s)", "ASMC mu_1 of eq. (14), fixed part of k1"),
-    _real("ASMC_MU2", "asmc.mu_2", 0, 1000, "N/(m/s^2)",
-          "ASMC mu_2 of eq. (14), fixed part of k2; keep k2 below the mass"),
-    _real("ASMC_TH1_0", "asmc.theta_1_initial", 0, 10000, "N/(m/s)",
-          "ASMC theta_1(0); must be < ASMC_THMAX"),
-    _real("ASMC_TH2_0", "asmc.theta_2_initial", 0, 10000, "N/(m/s^2)",
-          "ASMC theta_2(0); must be < ASMC_THMAX"),
-    _real("ASMC_F", "asmc.adaptation_rate", 0, 1000, "", "ASMC adaptation rate f of eq. (16)"),
-    _real("ASMC_ALPHA", "asmc.alpha_per_s", 0.001, 100, "1/s",
-          "ASMC alpha of eq. (17); must be > ASMC_LAMBDA (eq. 15)"),
-    _enum("ASMC_ADAPT", "asmc.adaptation", ("paper", "robust"),
-          "ASMC adaptive law: eq. (16) as printed, or bounded (dead-zone, leakage, projection)"),
-    _real("ASMC_DZ", "asmc.deadzone_m_s2", 0, 100, "m/s^2", "ASMC robust law: dead-zone on abs(e~)"),
-    _real("ASMC_LEAK", "asmc.leakage_per_s", 0, 100, "1/s",
-          "ASMC robust law: sigma-modification towards theta(0)"),
-    _real("ASMC_THMAX", "asmc.theta_max", 0.0001, 10000, "",
-          "ASMC robust law: projection bound on theta_i; must exceed theta(0)"),
-    _real("ASMC_DCOMP", "asmc.disturbance_compensation", 0, 1, "",
-          "ASMC share kappa of the estimated mismatch force compensated (eq. C1); 0 off"),
-    _real("ASMC_LPF", "asmc.feedback_lowpass_s", 0, 10, "s",
-          "ASMC feedback low-pass time constant tau (eq. C3); 0 off"),
-    # -- PID cascade (ArduSub-like)
-    _real("PID_KP_Z", "pid.kp_depth_per_s", 0, 100, "1/s", "PID depth P: depth error to rate target"),
-    _real("PID_KP_VZ", "pid.kp_rate_per_s", 0, 100, "1/s", "PID rate P: rate error to acceleration"),
-    _real("PID_KI_VZ", "pid.ki_rate_per_s2", 0, 100, "1/s^2", "PID rate I"),
-    _real("PID_KD_VZ", "pid.kd_rate", 0, 100, "", "PID rate D"),
-    _real("PID_D_FLT", "pid.derivative_cutoff_hz", 0.01, 500, "Hz", "PID derivative filter cut-off"),
-    _real("PID_VZ_DN_MAX", "pid.max_descent_rate_m_s", 0.01, 10, "m/s", "PID rate target limit, down"),
-    _real("PID_VZ_UP_MAX", "pid.max_ascent_rate_m_s", 0.01, 10, "m/s", "PID rate target limit, up"),
-    _real("PID_I_MAX", "pid.integrator_limit_n", 0, 10000, "N", "PID integrator clamp"),
-    _bool("PID_DRAG_FF", "pid.drag_feedforward", "PID adds the drag feed-forward c^ z' abs(z')"),
+    # -- every controller of the registry: the tunable fields of its params
+    *(p for c in CONTROLLERS for p in _section(c.param_prefix, c.name, c.params)),
     # -- estimator
-    _enum("EST_TYPE", "estimator.kind", ("kalman", "none", "eso"),
-          "Depth estimator: Kalman, finite differences, or extended state observer"),
+    _enum("EST_TYPE", "estimator.kind", [e.name for e in ESTIMATORS], "Depth estimator"),
     _real("EST_R_M", "estimator.measurement_noise_m", 0.00001, 10, "m",
           "Kalman measurement noise sigma_z (R = sigma_z^2)"),
     _real("EST_Q", "estimator.jerk_psd_m2_s5", 1e-9, 1000, "m^2/s^5", "Kalman white-jerk PSD q"),
@@ -247,9 +218,9 @@ PARAMS: tuple[ParamSpec, ...] = (
           "Water density for pressure to depth (fresh 997, sea 1025)"),
     _real("EST_P_ATM", "estimator.atmospheric_pa", 50000, 120000, "Pa",
           "Surface pressure subtracted before pressure to depth"),
-    _real("ESO_BW", "estimator.eso.bandwidth_rad_s", 0.01, 20, "rad/s", "ESO triple-pole bandwidth w_o"),
-    _enum("ESO_SRC", "estimator.eso.source", ("pressure", "kalman"),
-          "ESO corrects on the pressure depth or on the Kalman depth (cascade)"),
+    # -- each estimator's own section
+    *(p for e in ESTIMATORS if e.section is not None
+      for p in _section(e.param_prefix, f"estimator.{e.name}", e.section)),
     # -- reference governor
     _bool("GOV_ENABLE", "governor.enabled", "Thrust-aware reference governor"),
     _real("GOV_THR_N", "governor.thrust_budget_n", 0.01, 10000, "N",
@@ -278,8 +249,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     _real("TLM_FAST_HZ", "fast_hz", 0, 1000, "Hz", "Fast telemetry streams rate; 0 off", target=_T),
     _real("TLM_STAT_HZ", "sys_status_hz", 0, 100, "Hz", "SYS_STATUS rate; 0 off", target=_T),
 )
-"""The registry; its order is the MAVLink param_index. Append new parameters at the end of a group
-freely (indices are not stable across versions; GCSs address by name)."""
+"""The table; its order is the MAVLink param_index (indices are not stable across versions: a new
+controller inserts its parameters after the others'; GCSs address by name)."""
 
 
 def resolve_path(obj: object, path: str) -> Any:
@@ -330,7 +301,6 @@ class ParamStore:
         self.persist_path = persist_path
         self.on_change = on_change
         self.change_count = 0
-        self.last_change: ParamChange | None = None
         self.loaded: tuple[str, ...] = ()
         """Names whose values came from the persisted file."""
         if persist_path is not None:
@@ -377,11 +347,6 @@ class ParamStore:
         self.spec(name)
         return self._read(name, self._current)
 
-    def base_value(self, name: str) -> float:
-        """Value in the base config (the one given at construction)."""
-        self.spec(name)
-        return self._base_values[name]
-
     def overrides(self) -> dict[str, float]:
         """Values differing from the base config, in registry order (what is persisted)."""
         return self._overrides(self._current)
@@ -416,7 +381,6 @@ class ParamStore:
                                spec=self._specs[name], count=self.change_count + i)
                    for i, name in enumerate(changed, start=1)]
         self.change_count += len(records)
-        self.last_change = records[-1]
         if self.on_change is not None:
             for record in records:
                 self.on_change(record)
@@ -450,12 +414,12 @@ class ParamStore:
         if not math.isfinite(value):
             raise ParamError(spec.name, f"{value} is not finite")
         if spec.kind is ParamKind.FLOAT:
-            if _f32(value) == _f32(current):
+            if float32(value) == float32(current):
                 return current, current
             base = self._base_values[spec.name]
-            if _f32(value) == _f32(base):
+            if float32(value) == float32(base):
                 value = base
-            if not _f32(spec.min_value) <= _f32(value) <= _f32(spec.max_value):
+            if not float32(spec.min_value) <= float32(value) <= float32(spec.max_value):
                 raise ParamError(spec.name, f"{_fmt(value)} outside {spec.range_text()}")
             value = min(max(value, spec.min_value), spec.max_value)
             return value, value
@@ -527,32 +491,16 @@ class ParamStore:
         return {name: float(value) for name, value in params.items()}
 
     def _write_file(self, path: Path, state: tuple[AutopilotConfig, TelemetryRates]) -> None:
-        doc = {"version": PARAM_FILE_VERSION, "params": self._overrides(state)}
-        text = json.dumps(doc, indent=2) + "\n"
-        tmp: str | None = None
         try:
-            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(text)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-            tmp = None
-        except OSError as exc:
-            raise ParamError(str(path), f"cannot write: {exc}") from None
-        finally:
-            if tmp is not None:
-                with contextlib.suppress(OSError):
-                    os.unlink(tmp)
+            write_json_atomic(path, {"version": PARAM_FILE_VERSION, "params": self._overrides(state)})
+        except PersistError as exc:
+            raise ParamError(str(path), str(exc).removeprefix(f"{path}: ")) from None
 
 
 # -- MAVLink parameter protocol -------------------------------------------------------------------
 
 PARAM_MESSAGES = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"})
 """Message types :func:`handle_param_message` answers; it returns [] for any other."""
-
-STATUSTEXT_MAX_LEN = 50
-
 
 def decode_param_id(raw: str | bytes) -> str:
     """A received ``param_id`` (char[16], NUL-padded or not) as a str."""
@@ -564,11 +512,6 @@ def param_value_msg(store: ParamStore, mav: mavlink.MAVLink, name: str) -> mavli
     """PARAM_VALUE for ``name``: REAL32 (ArduPilot convention), param_count and param_index set."""
     return mav.param_value_encode(name.encode("ascii"), store.get(name), mavlink.MAV_PARAM_TYPE_REAL32,
                                   len(store), store.index(name))
-
-
-def is_addressed(msg: Any, system_id: int, component_id: int) -> bool:
-    """Whether ``msg``'s target_system / target_component is us or broadcast (0)."""
-    return (msg.target_system in (0, system_id)) and (msg.target_component in (0, component_id))
 
 
 def handle_param_message(store: ParamStore, mav: mavlink.MAVLink, msg: Any, *, system_id: int,
@@ -587,7 +530,7 @@ def handle_param_message(store: ParamStore, mav: mavlink.MAVLink, msg: Any, *, s
     message types get no answer.
     """
     kind = msg.get_type()
-    if kind not in PARAM_MESSAGES or not is_addressed(msg, system_id, component_id):
+    if kind not in PARAM_MESSAGES or not addressed_to(msg, system_id, component_id):
         return []
     if kind == "PARAM_REQUEST_LIST":
         return [param_value_msg(store, mav, name) for name in store.names()]
@@ -610,8 +553,8 @@ def handle_param_message(store: ParamStore, mav: mavlink.MAVLink, msg: Any, *, s
     except ParamError as exc:
         replies = [param_value_msg(store, mav, name)]
         if explain_refusals:
-            text = f"{name} refused: {exc.reason}"[:STATUSTEXT_MAX_LEN]
-            replies.append(mav.statustext_encode(mavlink.MAV_SEVERITY_WARNING, text.encode("ascii", "replace")))
+            text = statustext_bytes(f"{name} refused: {exc.reason}")
+            replies.append(mav.statustext_encode(Severity.WARNING, text))
         return replies
     return [param_value_msg(store, mav, name)]
 

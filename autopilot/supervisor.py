@@ -14,16 +14,19 @@ Failsafes (:class:`Failsafe`), each announced once as an event (STATUSTEXT on th
 * SENSOR: no pressure sample for longer than ``sensor_timeout_s`` of simulated time, or the
   process layer reports the simulator link silent (:meth:`link_lost`). Action
   ``sensor_action``: ZERO_THRUST, or SURFACE (open loop: constant ``surface_thrust_n`` upward,
-  since without depth there is nothing to close the loop on). When samples return, the vehicle
-  (if armed) switches to DEPTH_HOLD at the estimated depth.
+  never beyond the thrust limit, since without depth there is nothing to close the loop on).
+  When samples return, the vehicle (if armed) switches to DEPTH_HOLD at the estimated depth.
 * DEPTH_LIMIT: estimated depth beyond ``depth_limit_m``: closed-loop ascent to the surface (0 m),
   held until the operator picks a mode again.
 
 Between the mission reference and the controller sits the optional reference governor
 (``config.governor``, docs/tuned.md): the controller tracks the governed reference, while
-:class:`AutopilotStep` reports the mission's (``reference``) and the governed one
-(``governed_reference``). The governor restarts from the estimate whenever the controller was
-not running in the previous step, and replans onto the estimate while the thrust saturates.
+:class:`AutopilotStep` reports the mission's (``reference``). The governor restarts from the
+estimate whenever the controller was not running in the previous step, and replans onto the
+estimate while the thrust saturates.
+
+Commands are typed values (:class:`Arm`, :class:`Disarm`, :class:`SetMode`, :class:`GoTo`),
+validated once when they arrive and queued for the next step.
 After each step the thrust commanded is passed to the estimator (``set_thrust``), which the
 input-aware ESO uses for its prediction.
 """
@@ -35,30 +38,18 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from autopilot.config import AutopilotConfig, make_controller
+from autopilot.config import AutopilotConfig
 from autopilot.config import SensorFailsafeAction as FailsafeAction
-from autopilot.estimator import make_estimator
 from autopilot.governor import ReferenceGovernor
+from autopilot.registry import ControllerKind, EstimatorKind, make_controller, make_estimator
 from autopilot.trajectory import DepthTrajectory, TrajectoryError, Waypoint, paper_trajectory
 from autopilot.types import ControlOutput, Reference, StateEstimate
 from depthpilot.config import require
+from depthpilot.missions import MissionLeg
+from depthpilot.wire import Failsafe, Mode, Severity
 
-
-class Mode(enum.Enum):
-    """Flight modes; the values are the MAVLink custom_mode numbers (docs/protocol.md)."""
-
-    DISARMED = 0
-    DEPTH_HOLD = 1
-    AUTO = 2
-    GUIDED = 3
-
-
-class Failsafe(enum.Flag):
-    """Active failsafes."""
-
-    NONE = 0
-    SENSOR = enum.auto()
-    DEPTH_LIMIT = enum.auto()
+__all__ = ["AutopilotStep", "CommandRefusedError", "DepthAutopilot", "Event", "Failsafe", "Mission", "Mode",
+           "Refusal", "boot"]
 
 
 class Refusal(enum.Enum):
@@ -95,16 +86,49 @@ class Mission:
         """The paper's trajectory z_d = 0.5 (1 - cos(0.1 pi t)), starting at z_d = 0."""
         return cls(waypoints=paper_trajectory(duration_s).waypoints, start_depth_m=0.0)
 
+    @classmethod
+    def from_legs(cls, legs: Sequence[MissionLeg]) -> Mission:
+        """The mission flying decoded mission items (:func:`depthpilot.missions.decode_items`)."""
+        return cls(waypoints=tuple(Waypoint(depth_m=leg.depth_m, hold_s=leg.hold_s, rate_m_s=leg.rate_m_s)
+                                   for leg in legs),
+                   start_depth_m=None, item_seqs=tuple(leg.seq for leg in legs))
+
 
 @dataclass(frozen=True, slots=True)
 class Event:
-    """Something to announce: MAV_SEVERITY number and text (<= 50 characters)."""
+    """Something to announce: severity and text (<= 50 characters)."""
 
-    severity: int
+    severity: Severity
     text: str
 
 
-SEVERITY_CRITICAL, SEVERITY_WARNING, SEVERITY_NOTICE, SEVERITY_INFO = 2, 4, 5, 6
+@dataclass(frozen=True, slots=True)
+class Arm:
+    """Arm into DEPTH_HOLD at the estimated depth."""
+
+
+@dataclass(frozen=True, slots=True)
+class Disarm:
+    """Zero thrust at once."""
+
+
+@dataclass(frozen=True, slots=True)
+class SetMode:
+    """Switch to a flying mode (validated: armed, AUTO with a mission)."""
+
+    mode: Mode
+
+
+@dataclass(frozen=True, slots=True)
+class GoTo:
+    """GUIDED: go to ``depth_m`` (m, + down; validated: finite, within the depth limit)."""
+
+    depth_m: float
+
+
+Command = Arm | Disarm | SetMode | GoTo
+"""A validated command waiting for the next control step."""
+
 MAX_STEP_S = 1.0
 """A control step longer than this (simulated s) restarts estimation instead of predicting."""
 
@@ -120,9 +144,15 @@ class AutopilotStep:
     estimate: StateEstimate | None
     reference: Reference | None
     output: ControlOutput | None
+    controller: ControllerKind
+    """The controller kind in force (its internals are ``output.internals``)."""
+    estimator: EstimatorKind
     events: list[Event] = field(default_factory=list)
-    governed_reference: Reference | None = None
-    """What the controller tracked: the governor's reference, or ``reference`` without one."""
+
+
+def controller_section(config: AutopilotConfig) -> object:
+    """The config section of the controller ``config`` selects."""
+    return getattr(config, config.controller.value)
 
 
 class DepthAutopilot:
@@ -135,10 +165,10 @@ class DepthAutopilot:
         self.mode = Mode.DISARMED
         self.failsafe = Failsafe.NONE
         self._estimator = make_estimator(config.estimator, config.model)
-        self._controller = make_controller(config)
+        self._controller = make_controller(config.controller, config)
         self._governor = ReferenceGovernor(config.governor, config.model)
         self._trajectory: DepthTrajectory | None = None
-        self._pending: list[tuple[str, object]] = []
+        self._pending: list[Command] = []
         self._events: list[Event] = []
         self._last_time_s: float | None = None
         self._last_sample_s: float | None = None
@@ -146,7 +176,6 @@ class DepthAutopilot:
         self._changed_s: float | None = None
         self._link_lost = False
         self.estimate: StateEstimate | None = None
-        self.mission_started_s: float | None = None
         self.mission_seq = 0
         """Current mission item (MISSION_CURRENT): the one being flown to, or the last reached."""
         self.reached: list[int] = []
@@ -161,12 +190,21 @@ class DepthAutopilot:
     def armed(self) -> bool:
         return self.mode is not Mode.DISARMED
 
-    def _check_depth(self, depth_m: float) -> None:
-        if not math.isfinite(depth_m):
+    def _check_depth(self, depth_m: object) -> float:
+        """``depth_m`` as a float, if it is a finite number within the depth limit."""
+        if isinstance(depth_m, bool) or not isinstance(depth_m, int | float):
+            raise CommandRefusedError(Refusal.INVALID, f"depth {depth_m!r} is not a number")
+        depth = float(depth_m)
+        if not math.isfinite(depth):
             raise CommandRefusedError(Refusal.INVALID, "depth must be finite")
-        if depth_m > self.config.depth_limit_m:
+        if depth > self.config.depth_limit_m:
             raise CommandRefusedError(Refusal.DENIED,
-                                 f"depth {depth_m:.2f} m beyond the limit {self.config.depth_limit_m:.2f} m")
+                                      f"depth {depth:.2f} m beyond the limit {self.config.depth_limit_m:.2f} m")
+        return depth
+
+    def _arming(self) -> bool:
+        """Armed, or an Arm queued."""
+        return self.armed or any(isinstance(c, Arm) for c in self._pending)
 
     def arm(self, *, wait_for_sensor: bool = False) -> None:
         """Arm into DEPTH_HOLD. Refused without a depth estimate unless ``wait_for_sensor``."""
@@ -174,32 +212,34 @@ class DepthAutopilot:
             raise CommandRefusedError(Refusal.TEMPORARILY_REJECTED, "no depth estimate yet")
         if Failsafe.SENSOR in self.failsafe:
             raise CommandRefusedError(Refusal.TEMPORARILY_REJECTED, "sensor failsafe active")
-        self._pending.append(("arm", None))
+        self._pending.append(Arm())
 
     def disarm(self) -> None:
         """Disarm: zero thrust at once (at the next step)."""
-        self._pending.append(("disarm", None))
+        self._pending.append(Disarm())
 
     def set_mode(self, mode: Mode) -> None:
         """Switch mode; AUTO needs a mission, any flying mode needs the vehicle armed."""
+        if not isinstance(mode, Mode):
+            raise CommandRefusedError(Refusal.INVALID, f"{mode!r} is not a mode")
         if mode is Mode.DISARMED:
             self.disarm()
             return
-        pending_arm = any(kind == "arm" for kind, _ in self._pending)
-        if not self.armed and not pending_arm:
+        if not self._arming():
             raise CommandRefusedError(Refusal.DENIED, "arm first")
         if mode is Mode.AUTO:
-            self._check_mission(self.mission)
-        self._pending.append(("mode", mode))
+            self.check_mission(self.mission)
+        self._pending.append(SetMode(mode))
 
     def set_guided_depth(self, depth_m: float) -> None:
         """GUIDED setpoint (m, + down); switches to GUIDED. Refused beyond the depth limit."""
-        self._check_depth(depth_m)
-        if not self.armed and not any(kind == "arm" for kind, _ in self._pending):
+        depth = self._check_depth(depth_m)
+        if not self._arming():
             raise CommandRefusedError(Refusal.DENIED, "arm first")
-        self._pending.append(("guided", depth_m))
+        self._pending.append(GoTo(depth))
 
-    def _check_mission(self, mission: Mission | None) -> None:
+    def check_mission(self, mission: Mission | None) -> None:
+        """Raise CommandRefusedError unless ``mission`` has waypoints, all within the depth limit."""
         if mission is None or not mission.waypoints:
             raise CommandRefusedError(Refusal.DENIED, "no mission")
         for i, wp in enumerate(mission.waypoints):
@@ -210,7 +250,7 @@ class DepthAutopilot:
 
     def set_mission(self, mission: Mission) -> None:
         """Replace the mission (refused, old one kept, if any item is invalid)."""
-        self._check_mission(mission)
+        self.check_mission(mission)
         self.mission = mission
 
     def clear_mission(self) -> None:
@@ -218,7 +258,7 @@ class DepthAutopilot:
         self.mission = None
         self.mission_seq = 0
         if self.mode is Mode.AUTO:
-            self._pending.append(("mode", Mode.DEPTH_HOLD))
+            self._pending.append(SetMode(Mode.DEPTH_HOLD))
 
     def link_lost(self) -> None:
         """The process layer saw the simulator link silent (wall-clock timeout)."""
@@ -240,9 +280,9 @@ class DepthAutopilot:
                 retune(config.estimator)
             else:
                 self._estimator = make_estimator(config.estimator, config.model)
-        if (config.controller, config.model, config.smc, config.asmc, config.pid) != (
-                old.controller, old.model, old.smc, old.asmc, old.pid):
-            self._controller = make_controller(config)
+        if (config.controller, config.model, controller_section(config)) != (
+                old.controller, old.model, controller_section(old)):
+            self._controller = make_controller(config.controller, config)
         if config.governor != old.governor or config.model != old.model:
             self._governor = ReferenceGovernor(config.governor, config.model)
 
@@ -261,7 +301,7 @@ class DepthAutopilot:
         if not self._mission_complete and self._next_waypoint == len(mission.waypoints) and (
                 time_s >= traj.end_s):
             self._mission_complete = True
-            self._events.append(Event(SEVERITY_INFO, "mission complete"))
+            self._events.append(Event(Severity.INFO, "mission complete"))
 
     def drain_events(self) -> list[Event]:
         """Events raised outside :meth:`step` (e.g. by :meth:`link_lost`), once each."""
@@ -275,7 +315,7 @@ class DepthAutopilot:
         self._last_time_s = None
         self._last_sample_s = None
         self.estimate = None
-        self._events.append(Event(SEVERITY_WARNING, "simulator restarted: estimator reset"))
+        self._events.append(Event(Severity.WARNING, "simulator restarted: estimator reset"))
 
     # -- the step -----------------------------------------------------------------------------
 
@@ -283,7 +323,7 @@ class DepthAutopilot:
         if Failsafe.SENSOR not in self.failsafe:
             self.failsafe |= Failsafe.SENSOR
             action = self.config.failsafe.sensor_action.value
-            self._events.append(Event(SEVERITY_CRITICAL, f"failsafe: {why}: {action}"))
+            self._events.append(Event(Severity.CRITICAL, f"failsafe: {why}: {action}"))
 
     def _hold_here(self, time_s: float) -> None:
         depth = self.estimate.depth_m if self.estimate is not None else 0.0
@@ -294,47 +334,52 @@ class DepthAutopilot:
         self._trajectory = DepthTrajectory(start, [Waypoint(depth_m=depth_m)], self.config.trajectory,
                                            start_s=time_s)
 
-    def _apply(self, kind: str, value: object, time_s: float) -> None:
-        if kind == "arm":
-            if not self.armed:
-                self._controller.reset()
-                self.mode = Mode.DEPTH_HOLD
-                self._hold_here(time_s)
-                self._events.append(Event(SEVERITY_INFO, "armed: depth hold"))
-        elif kind == "disarm":
-            if self.armed:
-                self.mode = Mode.DISARMED
-                self._trajectory = None
-                self._events.append(Event(SEVERITY_INFO, "disarmed"))
-        elif kind == "mode" and self.armed:
-            assert isinstance(value, Mode)
-            self.failsafe &= ~Failsafe.DEPTH_LIMIT
-            self.mode = value
-            if value is Mode.AUTO and self.mission is not None:
-                m = self.mission
-                start = m.start_depth_m if m.start_depth_m is not None else (
-                    self.estimate.depth_m if self.estimate else 0.0)
-                try:
-                    self._trajectory = DepthTrajectory(start, m.waypoints, self.config.trajectory,
-                                                       start_s=time_s)
-                except TrajectoryError as exc:
+    def _start_mission(self, time_s: float) -> None:
+        m = self.mission
+        if m is None:  # cleared after AUTO was accepted
+            self.mode = Mode.DEPTH_HOLD
+            self._hold_here(time_s)
+            self._events.append(Event(Severity.WARNING, "no mission: depth hold"))
+            return
+        start = m.start_depth_m if m.start_depth_m is not None else (
+            self.estimate.depth_m if self.estimate else 0.0)
+        try:
+            self._trajectory = DepthTrajectory(start, m.waypoints, self.config.trajectory, start_s=time_s)
+        except TrajectoryError as exc:
+            self.mode = Mode.DEPTH_HOLD
+            self._hold_here(time_s)
+            self._events.append(Event(Severity.WARNING, f"mission refused: {exc}"[:50]))
+            return
+        self._flying = m
+        self._next_waypoint = 0
+        self._mission_complete = False
+        self.mission_seq = m.seq_of(0)
+        self._events.append(Event(Severity.INFO, "mission started"))
+
+    def _apply(self, command: Command, time_s: float) -> None:
+        match command:
+            case Arm():
+                if not self.armed:
+                    self._controller.reset()
                     self.mode = Mode.DEPTH_HOLD
                     self._hold_here(time_s)
-                    self._events.append(Event(SEVERITY_WARNING, f"mission refused: {exc}"[:50]))
-                    return
-                self.mission_started_s = time_s
-                self._flying = m
-                self._next_waypoint = 0
-                self._mission_complete = False
-                self.mission_seq = m.seq_of(0)
-                self._events.append(Event(SEVERITY_INFO, "mission started"))
-            elif value is Mode.DEPTH_HOLD or value is Mode.GUIDED:
-                self._hold_here(time_s)
-        elif kind == "guided" and self.armed:
-            assert isinstance(value, float)
-            self.failsafe &= ~Failsafe.DEPTH_LIMIT
-            self.mode = Mode.GUIDED
-            self._go_to(time_s, value)
+                    self._events.append(Event(Severity.INFO, "armed: depth hold"))
+            case Disarm():
+                if self.armed:
+                    self.mode = Mode.DISARMED
+                    self._trajectory = None
+                    self._events.append(Event(Severity.INFO, "disarmed"))
+            case SetMode(mode) if self.armed:
+                self.failsafe &= ~Failsafe.DEPTH_LIMIT
+                self.mode = mode
+                if mode is Mode.AUTO:
+                    self._start_mission(time_s)
+                else:
+                    self._hold_here(time_s)
+            case GoTo(depth_m) if self.armed:
+                self.failsafe &= ~Failsafe.DEPTH_LIMIT
+                self.mode = Mode.GUIDED
+                self._go_to(time_s, depth_m)
 
     def step(self, time_s: float, pressure_pa: float | None) -> AutopilotStep:
         """One control period at simulated ``time_s`` (s) with the new sample (Pa) if any."""
@@ -366,43 +411,43 @@ class DepthAutopilot:
         elif pressure_pa is not None and Failsafe.SENSOR in self.failsafe and not stuck:
             self.failsafe &= ~Failsafe.SENSOR
             self._link_lost = False
-            self._events.append(Event(SEVERITY_NOTICE, "depth sensor back"))
+            self._events.append(Event(Severity.NOTICE, "depth sensor back"))
             if self.armed:
                 self.mode = Mode.DEPTH_HOLD
                 self._hold_here(time_s)
-                self._events.append(Event(SEVERITY_NOTICE, "resuming in depth hold"))
+                self._events.append(Event(Severity.NOTICE, "resuming in depth hold"))
         while self._pending:
-            kind, value = self._pending[0]
-            if kind == "arm" and self.estimate is None:
+            command = self._pending[0]
+            if isinstance(command, Arm) and self.estimate is None:
                 break  # boot-time arming waits for the first depth estimate
             self._pending.pop(0)
-            self._apply(kind, value, time_s)
+            self._apply(command, time_s)
         self._track_mission(time_s)
         # Depth limit.
         if (self.armed and self.estimate is not None and Failsafe.DEPTH_LIMIT not in self.failsafe
                 and self.estimate.depth_m > self.config.depth_limit_m):
             self.failsafe |= Failsafe.DEPTH_LIMIT
             self._go_to(time_s, 0.0)
-            self._events.append(Event(SEVERITY_CRITICAL, "failsafe: depth limit: surfacing"))
+            self._events.append(Event(Severity.CRITICAL, "failsafe: depth limit: surfacing"))
         events, self._events = self._events, []
-        thrust_n, reference, governed, output = 0.0, None, None, None
+        thrust_n, reference, output = 0.0, None, None
         if not self.armed:
             pass
         elif Failsafe.SENSOR in self.failsafe:
             if fs.sensor_action is FailsafeAction.SURFACE:
-                thrust_n = -abs(fs.surface_thrust_n)
+                thrust_n = -min(fs.surface_thrust_n, self.config.model.thrust_limit_n)
         elif self.estimate is not None and self._trajectory is not None:
             reference = self._trajectory.sample(time_s)
-            governed = self._governor.update(reference, self.estimate, dt_s)
-            output = self._controller.update(self.estimate, governed, dt_s)
+            governed = self._governor.update(dt_s, self.estimate, reference)
+            output = self._controller.update(dt_s, self.estimate, governed)
             thrust_n = output.thrust_n
             if output.saturated and self.config.governor.replan_on_saturation:
                 self._governor.replan(self.estimate)
         if output is None:
             self._governor.reset()
         self._estimator.set_thrust(thrust_n)
-        return AutopilotStep(time_s, thrust_n, self.mode, self.failsafe, self.estimate, reference,
-                             output, events, governed)
+        return AutopilotStep(time_s, thrust_n, self.mode, self.failsafe, self.estimate, reference, output,
+                             self.config.controller, self.config.estimator.kind, events)
 
 
 def boot(config: AutopilotConfig, mission: Mission | None, *, arm: bool,
@@ -414,8 +459,3 @@ def boot(config: AutopilotConfig, mission: Mission | None, *, arm: bool,
         if mode is not None and mode is not Mode.DEPTH_HOLD:
             ap.set_mode(mode)
     return ap
-
-
-def waypoints_from_depths(depths: Sequence[tuple[float, float]]) -> tuple[Waypoint, ...]:
-    """Waypoints from (depth_m, hold_s) pairs."""
-    return tuple(Waypoint(depth_m=d, hold_s=h) for d, h in depths)

@@ -1,8 +1,9 @@
 """Telemetry: which MAVLink messages the autopilot publishes, when, and with what.
 
 Streams are scheduled on simulated time (so lockstep runs give identical telemetry); HEARTBEAT
-alone runs on the wall clock (1 Hz), as ground stations expect. Message choices and the
-DEBUG_FLOAT_ARRAY layout are documented in docs/protocol.md.
+alone runs on the wall clock (1 Hz), as ground stations expect. Message choices are documented
+in docs/protocol.md; units, ids and the 'ctrl' DEBUG_FLOAT_ARRAY layout come from the wire
+contract (``depthpilot/``).
 """
 
 from __future__ import annotations
@@ -11,13 +12,23 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from autopilot.registry import controller_code, estimator_code
 from autopilot.supervisor import AutopilotStep, Failsafe, Mode
 from depthpilot.config import require
-from depthpilot.link import mavlink
-from depthpilot.wire import CTRL_ARRAY_ID, CTRL_ARRAY_NAME
-
-# The 'ctrl' DEBUG_FLOAT_ARRAY layout is part of the wire contract (depthpilot/wire.py).
-
+from depthpilot.debug_arrays import CTRL, INTERNAL_SLOTS
+from depthpilot.dialect import mavlink
+from depthpilot.wire import (
+    ACTUATOR_OUTPUTS,
+    AUTOPILOT_TYPE,
+    USEC_PER_S,
+    VEHICLE_TYPE,
+    base_mode,
+    pressure_pa_to_wire_hpa,
+    system_status,
+    temperature_c_to_cdeg,
+    thrust_n_to_wire_control,
+    usec_to_boot_ms,
+)
 
 # POSITION_TARGET_LOCAL_NED type_mask: only z, vz, afz are meaningful.
 _TARGET_MASK = (mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
@@ -41,23 +52,10 @@ class TelemetryRates:
         require(0 <= self.sys_status_hz <= 100, "sys_status_hz must be in [0, 100]")
 
 
-def base_mode(mode: Mode) -> int:
-    """HEARTBEAT base_mode flags for ``mode``."""
-    flags = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-    if mode is not Mode.DISARMED:
-        flags |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
-    if mode is Mode.AUTO:
-        flags |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED
-    if mode is Mode.GUIDED:
-        flags |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
-    return flags
-
-
 def heartbeat(mav: mavlink.MAVLink, mode: Mode, failsafe: Failsafe) -> Any:
-    status = (mavlink.MAV_STATE_CRITICAL if failsafe else
-              mavlink.MAV_STATE_ACTIVE if mode is not Mode.DISARMED else mavlink.MAV_STATE_STANDBY)
-    return mav.heartbeat_encode(mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_GENERIC,
-                                base_mode(mode), mode.value, status)
+    """HEARTBEAT: submarine, generic autopilot, the mode in custom_mode (docs/protocol.md)."""
+    return mav.heartbeat_encode(VEHICLE_TYPE, AUTOPILOT_TYPE, base_mode(mode), mode.value,
+                                system_status(mode, failsafe))
 
 
 _SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
@@ -104,6 +102,7 @@ class TelemetryScheduler:
     def __init__(self, mav: mavlink.MAVLink, rates: TelemetryRates, full_thrust_n: float) -> None:
         self.mav = mav
         self.full_thrust_n = full_thrust_n
+        self._codes: tuple[Any, Any, float, float] | None = None
         self.rates = rates
         self._interval: dict[int, int] = {}
         self._next: dict[int, int] = {}
@@ -111,7 +110,7 @@ class TelemetryScheduler:
 
     def _defaults(self, rates: TelemetryRates) -> dict[int, int]:
         def us(hz: float) -> int:
-            return round(1e6 / hz) if hz > 0 else -1
+            return round(USEC_PER_S / hz) if hz > 0 else -1
 
         fast = us(rates.fast_hz)
         return {STREAM_IDS["SYS_STATUS"]: us(rates.sys_status_hz),
@@ -153,16 +152,35 @@ class TelemetryScheduler:
         self._next[msg_id] = time_usec + interval
         return True
 
+    def _kind_codes(self, step: AutopilotStep) -> tuple[float, float]:
+        """(controller, estimator) wire codes of the kinds that produced ``step``."""
+        kinds = (step.controller, step.estimator)
+        if self._codes is None or self._codes[:2] != kinds:
+            self._codes = (*kinds, float(controller_code(kinds[0])), float(estimator_code(kinds[1])))
+        return self._codes[2], self._codes[3]
+
+    def ctrl_row(self, step: AutopilotStep) -> list[float]:
+        """The 'ctrl' array's values, in :data:`depthpilot.debug_arrays.CTRL` field order."""
+        est, ref, ctl = step.estimate, step.reference, step.output
+        nan = math.nan
+        internals = ctl.internals if ctl is not None else ()
+        controller, estimator = self._kind_codes(step)
+        return [step.thrust_n, ctl.thrust_demand_n if ctl else nan,
+                est.depth_m if est else nan, est.heave_rate_m_s if est else nan,
+                est.heave_accel_m_s2 if est else nan,
+                ref.depth_m if ref else nan, ref.rate_m_s if ref else nan, ref.accel_m_s2 if ref else nan,
+                float(step.mode.value), float(step.failsafe.value),
+                est.var_depth_m2 if est else nan, est.var_rate_m2_s2 if est else nan,
+                est.var_accel_m2_s4 if est else nan, controller, estimator,
+                *internals, *([nan] * (INTERNAL_SLOTS - len(internals)))]
+
     def messages(self, time_usec: int, step: AutopilotStep, pressure_pa: float | None,
                  temperature_c: float, errors_comm: int, mission_seq: int = 0,
                  signing_rejects: int = 0) -> list[Any]:
         mav, out = self.mav, []
-        ms = (time_usec // 1000) & 0xFFFF_FFFF  # time_boot_ms is uint32: wraps after 49.7 days
-        temp_cdeg = round(temperature_c * 100) if math.isfinite(temperature_c) else 0
-        temp_cdeg = max(-32768, min(32767, temp_cdeg))  # int16 on the wire
+        ms = usec_to_boot_ms(time_usec)
         ids = STREAM_IDS
-        est, ref, ctl = step.estimate, step.reference, step.output
-        nan = math.nan
+        est, ref = step.estimate, step.reference
         if self._due(ids["SYS_STATUS"], time_usec):
             out.append(sys_status(mav, step.mode, step.failsafe, errors_comm, signing_rejects))
         if self._due(ids["MISSION_CURRENT"], time_usec):
@@ -171,25 +189,17 @@ class TelemetryScheduler:
             out.append(mav.local_position_ned_encode(ms, 0.0, 0.0, est.depth_m, 0.0, 0.0,
                                                      est.heave_rate_m_s))
         if self._due(ids["SCALED_PRESSURE"], time_usec) and pressure_pa is not None:
-            out.append(mav.scaled_pressure_encode(ms, pressure_pa / 100.0, 0.0, temp_cdeg))
+            out.append(mav.scaled_pressure_encode(ms, pressure_pa_to_wire_hpa(pressure_pa), 0.0,
+                                                  temperature_c_to_cdeg(temperature_c)))
         if self._due(ids["POSITION_TARGET_LOCAL_NED"], time_usec) and ref is not None:
             out.append(mav.position_target_local_ned_encode(
                 ms, mavlink.MAV_FRAME_LOCAL_NED, _TARGET_MASK, 0.0, 0.0, ref.depth_m, 0.0, 0.0,
                 ref.rate_m_s, 0.0, 0.0, ref.accel_m_s2, 0.0, 0.0))
         if self._due(ids["ACTUATOR_OUTPUT_STATUS"], time_usec):
-            actuators = [step.thrust_n / self.full_thrust_n] + [0.0] * 31
+            actuators = [thrust_n_to_wire_control(step.thrust_n, self.full_thrust_n),
+                         *([0.0] * (ACTUATOR_OUTPUTS - 1))]
             out.append(mav.actuator_output_status_encode(time_usec, 1, actuators))
         if self._due(ids["DEBUG_FLOAT_ARRAY"], time_usec):
-            data = [step.thrust_n,
-                    ctl.s if ctl else nan, ctl.s_dot if ctl else nan,
-                    ctl.gain_1 if ctl else nan, ctl.gain_2 if ctl else nan,
-                    ctl.theta_1 if ctl else nan, ctl.theta_2 if ctl else nan,
-                    est.depth_m if est else nan, est.heave_rate_m_s if est else nan,
-                    est.heave_accel_m_s2 if est else nan,
-                    ref.depth_m if ref else nan, ref.rate_m_s if ref else nan,
-                    ref.accel_m_s2 if ref else nan, float(step.mode.value), float(step.failsafe.value),
-                    est.var_depth_m2 if est else nan, est.var_rate_m2_s2 if est else nan,
-                    est.var_accel_m2_s4 if est else nan]
-            out.append(mav.debug_float_array_encode(time_usec, CTRL_ARRAY_NAME, CTRL_ARRAY_ID,
-                                                    data + [0.0] * (58 - len(data))))
+            out.append(mav.debug_float_array_encode(time_usec, CTRL.wire_name, CTRL.array_id,
+                                                    CTRL.encode_row(self.ctrl_row(step))))
         return out

@@ -39,18 +39,12 @@ class ControlOutput:
     """A controller's thrust and internals, for actuation and telemetry.
 
     ``thrust_n`` is the saturated command (N, + pushes down); ``thrust_demand_n`` the value before
-    saturation. ``s``/``s_dot`` are the sliding variable and its derivative for SMC/ASMC (depth
-    and heave-rate errors for PID); ``gain_1``/``gain_2`` are k1/k2 (K and 0 for SMC, kp/ki for
-    PID); ``theta_1``/``theta_2`` the adaptive estimates (0 where there are none; PID reports its
-    integrator as theta_1, in N).
+    saturation. ``internals`` are the controller's own quantities (sliding variable, gains,
+    integrators...), in the order and units its registry entry names
+    (``ControllerSpec.internals``, docs/protocol.md).
     """
 
     thrust_n: float
     thrust_demand_n: float
     saturated: bool
-    s: float
-    s_dot: float
-    gain_1: float
-    gain_2: float
-    theta_1: float
-    theta_2: float
+    internals: tuple[float, ...] = ()

@@ -90,6 +90,12 @@ def from_mapping(cls: type[T], table: Mapping[str, Any], where: str = "") -> T:
         raise ConfigError(f"{where or cls.__name__}: {exc}") from None
 
 
+def evolve(obj: T, **changes: Any) -> T:
+    """``dataclasses.replace`` for configs with generated fields (the autopilot config's controller
+    sections, the estimator sections): the same validation, no static field check."""
+    return dataclasses.replace(obj, **changes)  # type: ignore[type-var]
+
+
 def replace_path(obj: T, dotted: str, value: Any) -> T:
     """Return a copy of nested frozen dataclass ``obj`` with ``a.b.c`` set to ``value`` (validated)."""
     head, _, rest = dotted.partition(".")

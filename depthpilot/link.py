@@ -1,146 +1,197 @@
-"""MAVLink endpoints on mavutil connection strings, with counted (never raised) bad input.
+"""MAVLink endpoints: an encoder and a :class:`~depthpilot.frames.FrameParser` over a transport.
 
-Wraps :func:`pymavlink.mavutil.mavlink_connection` for both processes: MAVLink 2, the
-``common`` dialect, robust parsing. Garbage, truncated, bad-CRC and unknown frames come back from
-pymavlink as ``BAD_DATA`` / unknown messages; :meth:`MavEndpoint.poll` counts and drops them.
+A :class:`Transport` moves bytes (one datagram, or a chunk of a stream); :class:`MavEndpoint`
+turns messages into frames and frames into messages, counting (never raising on) bad input.
+:func:`open_endpoint` opens a transport from a mavutil connection string (``udpin:``,
+``udpout:``, ``tcp:``, ``tcpin:``; mavutil is used for its sockets only, never for its dialect
+or parser). Tests and the fuzz harness inject a :class:`MemoryTransport`, so they run the very
+endpoint and dispatch code the processes run.
 """
 
 from __future__ import annotations
 
-import os
+import collections
+import contextlib
 import select
 import socket
 import time
 from collections.abc import Iterator
-from typing import Any
-
-os.environ.setdefault("MAVLINK20", "1")
-
-import contextlib
+from typing import Any, Protocol
 
 from pymavlink import mavutil
-from pymavlink.dialects.v20 import common as mavlink
 
-from depthpilot.wire import MAVLINK_DIALECT
+from depthpilot.dialect import encoder, mavlink
+from depthpilot.frames import FrameParser
+
+RECV_BUFFER_BYTES = 4 * 1024 * 1024
+"""UDP receive buffer: bursts of telemetry in fast lockstep outrun the default ~200 kB."""
 
 
 class LinkError(OSError):
     """A connection string could not be opened."""
 
 
-class MavEndpoint:
-    """One MAVLink connection: send messages, poll received ones."""
+class Transport(Protocol):
+    """Bytes in and out of one link."""
 
-    def __init__(self, url: str, *, sysid: int, compid: int, signing_key: bytes | None = None) -> None:
-        try:
-            self.conn = mavutil.mavlink_connection(
-                url, source_system=sysid, source_component=compid, dialect=MAVLINK_DIALECT,
-                robust_parsing=True, udp_timeout=1, autoreconnect=True)
-        except (OSError, ValueError) as exc:
-            raise LinkError(f"cannot open {url}: {exc}") from exc
-        self.conn.WIRE_PROTOCOL_VERSION = "2.0"
-        self.mav: mavlink.MAVLink = self.conn.mav
-        self.mav.robust_parsing = True
-        self.url = url
-        if signing_key is not None:
-            from depthpilot.signing import enable_signing
+    datagrams: bool
+    """True if each :meth:`recv` returns one whole datagram (UDP, Zenoh), False for a stream."""
 
-            enable_signing(self.mav, signing_key)
-        self._datagrams = isinstance(self.conn, mavutil.mavudp)
-        if self._datagrams:
-            # Bursts of telemetry in fast lockstep outrun the default ~200 kB buffer.
-            with contextlib.suppress(OSError):
-                self.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
-        self.bad_frames = 0
-        self.frames_in = 0
+    def send(self, data: bytes) -> None:
+        """Send one frame (errors of a vanished peer are swallowed by the transport)."""
 
-    @property
-    def signing_rejects(self) -> int:
-        """Frames refused for a missing or bad signature (0 without a key)."""
-        return int(self.mav.signing.reject_count)
-
-    def fileno(self) -> int:
-        return int(self.conn.fd) if self.conn.fd is not None else self.conn.port.fileno()
-
-    def send(self, msg: Any) -> None:
-        """Encode and send one message (errors of a vanished peer are ignored by mavutil)."""
-        with contextlib.suppress(OSError):
-            self.conn.mav.send(msg)
+    def recv(self) -> bytes | None:
+        """The next datagram or stream chunk available now, None if there is none."""
 
     def wait(self, timeout_s: float, *, spin_s: float = 0.0) -> bool:
-        """Block until data may be readable (or ``timeout_s`` passes).
+        """Block until data may be readable or ``timeout_s`` passes (busy-poll ``spin_s`` first)."""
 
-        With ``spin_s`` > 0 it first polls without sleeping for up to ``spin_s``: in lockstep the
-        answer usually comes within ~100 us, and a sleeping receiver costs a wake-up of 40-90 us
-        each way on this class of VM (docs/benchmarks.md), which bounds the simulation speed.
-        """
-        fd = self.fileno()
+    def close(self) -> None:
+        """Release the socket."""
+
+
+def wait_readable(fd: int, timeout_s: float, spin_s: float = 0.0) -> bool:
+    """select() on ``fd``; with ``spin_s`` > 0, poll without sleeping for up to ``spin_s`` first.
+
+    In lockstep the answer usually comes within ~100 us, and a sleeping receiver costs a wake-up
+    of 40-90 us each way on this class of VM (docs/benchmarks.md), which bounds the speed.
+    """
+    try:
+        if spin_s > 0.0:
+            end = time.perf_counter() + min(spin_s, timeout_s)
+            while True:
+                if select.select([fd], [], [], 0.0)[0]:
+                    return True
+                if time.perf_counter() >= end:
+                    break
+            timeout_s -= spin_s
+        readable, _, _ = select.select([fd], [], [], max(0.0, timeout_s))
+    except (OSError, ValueError):
+        return False
+    return bool(readable)
+
+
+class MavutilTransport:
+    """The socket of a mavutil connection (UDP in/out, TCP client/server)."""
+
+    def __init__(self, url: str) -> None:
         try:
-            if spin_s > 0.0:
-                end = time.perf_counter() + min(spin_s, timeout_s)
-                while True:
-                    if select.select([fd], [], [], 0.0)[0]:
-                        return True
-                    if time.perf_counter() >= end:
-                        break
-                timeout_s -= spin_s
-            readable, _, _ = select.select([fd], [], [], max(0.0, timeout_s))
-        except (OSError, ValueError):
-            return False
-        return bool(readable)
+            self.conn = mavutil.mavlink_connection(url, udp_timeout=1, autoreconnect=True)
+        except (OSError, ValueError) as exc:
+            raise LinkError(f"cannot open {url}: {exc}") from exc
+        self.url = url
+        self.datagrams = isinstance(self.conn, mavutil.mavudp)
+        if self.datagrams:
+            with contextlib.suppress(OSError):
+                self.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECV_BUFFER_BYTES)
 
-    def poll(self) -> Iterator[Any]:
-        """Yield every complete, valid message available now; count and drop the rest.
+    def fileno(self) -> int:
+        return int(self.conn.fd) if self.conn.fd is not None else int(self.conn.port.fileno())
 
-        On UDP each datagram is parsed on its own and whatever is left of it (a truncated
-        frame) is discarded, so garbage can never merge with, and corrupt, the next datagram.
-        """
-        if self._datagrams:
-            yield from self._poll_datagrams()
-            return
-        while True:
-            try:
-                msg = self.conn.recv_msg()
-            except Exception:  # pymavlink raises assorted errors on garbage
-                self.bad_frames += 1
-                return
-            if msg is None:
-                return
-            if self._accept(msg):
-                yield msg
+    def send(self, data: bytes) -> None:
+        with contextlib.suppress(OSError):
+            self.conn.write(data)
 
-    def _accept(self, msg: Any) -> bool:
-        if msg.get_type() == "BAD_DATA" or msg.get_msgId() < 0:
-            self.bad_frames += 1
-            return False
-        self.frames_in += 1
-        return True
+    def recv(self) -> bytes | None:
+        try:
+            data = self.conn.recv()
+        except OSError:
+            return None
+        return bytes(data) if data else None
 
-    def _poll_datagrams(self) -> Iterator[Any]:
-        mav = self.mav
-        while True:
-            try:
-                data = self.conn.recv()
-            except OSError:
-                return
-            if not data:
-                return
-            try:
-                msgs = mav.parse_buffer(data) or []
-            except Exception:  # pymavlink raises assorted errors on garbage
-                self.bad_frames += 1
-                msgs = []
-            if mav.buf_len() > 0:
-                self.bad_frames += 1  # a truncated frame at the end of the datagram
-                mav.buf = bytearray()
-                mav.buf_index = 0
-                mav.expected_length = 8
-            for msg in msgs:
-                if self._accept(msg):
-                    # mavutil's post_message bookkeeping (per-type caches, seq statistics) is
-                    # skipped: nothing here uses it, and it costs ~3 us a message in lockstep.
-                    yield msg
+    def wait(self, timeout_s: float, *, spin_s: float = 0.0) -> bool:
+        return wait_readable(self.fileno(), timeout_s, spin_s)
 
     def close(self) -> None:
         with contextlib.suppress(OSError):
             self.conn.close()
+
+
+class MemoryTransport:
+    """An in-process datagram link: :meth:`inject` queues what the endpoint will receive, and
+    what the endpoint sends is kept in :attr:`sent` (the last ``keep`` frames; 0 keeps none)."""
+
+    datagrams = True
+
+    def __init__(self, *, keep: int = 0) -> None:
+        self.inbox: collections.deque[bytes] = collections.deque()
+        self.sent: collections.deque[bytes] = collections.deque(maxlen=keep or None)
+        self.keep = keep
+
+    def inject(self, data: bytes) -> None:
+        self.inbox.append(bytes(data))
+
+    def send(self, data: bytes) -> None:
+        if self.keep:
+            self.sent.append(bytes(data))
+
+    def recv(self) -> bytes | None:
+        return self.inbox.popleft() if self.inbox else None
+
+    def wait(self, timeout_s: float, *, spin_s: float = 0.0) -> bool:
+        return bool(self.inbox)
+
+    def close(self) -> None:
+        self.inbox.clear()
+
+
+class MavEndpoint:
+    """One MAVLink link: :meth:`send` messages, :meth:`poll` the valid ones received.
+
+    With ``signing_key`` it signs what it sends and accepts only correctly signed frames
+    (:mod:`depthpilot.signing`).
+    """
+
+    def __init__(self, transport: Transport, *, sysid: int, compid: int,
+                 signing_key: bytes | None = None) -> None:
+        self.transport = transport
+        self.mav: mavlink.MAVLink = encoder(sysid, compid, file=self)
+        self.parser = FrameParser(encoder(sysid, compid), datagrams=transport.datagrams)
+        if signing_key is not None:
+            from depthpilot.signing import enable_signing
+
+            enable_signing(self.mav, signing_key)
+            enable_signing(self.parser.mav, signing_key)
+
+    @property
+    def bad_frames(self) -> int:
+        """Garbage, truncated, bad-CRC, unknown and refused frames received."""
+        return self.parser.bad_frames
+
+    @property
+    def frames_in(self) -> int:
+        return self.parser.frames_in
+
+    @property
+    def signing_rejects(self) -> int:
+        """Frames refused for a missing or bad signature (0 without a key)."""
+        return int(self.parser.mav.signing.reject_count)
+
+    def write(self, buf: bytes | bytearray) -> None:
+        """File interface of the encoder: one packed frame out."""
+        self.transport.send(bytes(buf))
+
+    def send(self, msg: Any) -> None:
+        """Encode ``msg`` with this link's ids and sequence number, and send it."""
+        self.mav.send(msg)
+
+    def wait(self, timeout_s: float, *, spin_s: float = 0.0) -> bool:
+        return self.transport.wait(timeout_s, spin_s=spin_s)
+
+    def poll(self) -> Iterator[Any]:
+        """Yield every complete, valid message available now; count and drop the rest."""
+        parse = self.parser.parse
+        recv = self.transport.recv
+        while True:
+            data = recv()
+            if data is None:
+                return
+            yield from parse(data)
+
+    def close(self) -> None:
+        self.transport.close()
+
+
+def open_endpoint(url: str, *, sysid: int, compid: int, signing_key: bytes | None = None) -> MavEndpoint:
+    """A :class:`MavEndpoint` on the socket of mavutil connection string ``url``."""
+    return MavEndpoint(MavutilTransport(url), sysid=sysid, compid=compid, signing_key=signing_key)

@@ -1,23 +1,76 @@
-"""Unit conversions at the MAVLink boundary, shared by every side of the link.
+"""The wire contract: ids, modes, severities, flags, ports, Zenoh keys and every unit conversion.
 
-Inside depthpilot everything is SI (Pa, m, N, s). MAVLink carries pressure in hPa and actuator
-commands as normalized floats, both as float32. These functions are the only place such
-conversions happen; the in-process (``--fast``) path calls them too, so it sees exactly the
-float32 rounding the real link applies.
+Inside depthpilot everything is SI (Pa, m, m/s, m/s^2, N, s, degC). MAVLink carries hPa, mm,
+cm/s, mG, cdegC, us, ms, degE7 and normalized actuator commands, mostly as float32. The
+functions here are the only place such conversions happen (docs/protocol.md); the in-process
+path calls them too, so it sees exactly the rounding the real link applies. Nothing outside
+``depthpilot/`` writes a MAVLink number, an id or a unit factor.
 """
 
 from __future__ import annotations
 
+import enum
 import math
+import struct
+from typing import Any
 
-import numpy as np
+from depthpilot.dialect import mavlink
+
+# --- physical constants shared by the simulator and the estimator --------------------------------
+
+STANDARD_GRAVITY_M_S2 = 9.80665
+STANDARD_ATMOSPHERE_PA = 101_325.0
+
+# --- float32: the resolution of most MAVLink fields ---------------------------------------------
+
+_F32 = struct.Struct("<f")
+
+
+def float32(value: float) -> float:
+    """``value`` rounded to the float32 the wire carries (+-inf beyond float32's range)."""
+    try:
+        return float(_F32.unpack(_F32.pack(value))[0])
+    except OverflowError:
+        return math.copysign(math.inf, value)
+
+
+# --- units ---------------------------------------------------------------------------------------
 
 PA_PER_HPA = 100.0
+USEC_PER_S = 1_000_000
+USEC_PER_MS = 1_000
+MM_PER_M = 1000.0
+CM_S_PER_M_S = 100.0
+CM_PER_M = 100.0
+MG_PER_M_S2 = 1000.0 / STANDARD_GRAVITY_M_S2
+CDEG_PER_DEG = 100.0
+DEG_E7_PER_DEG = 1e7
+LOCAL_XY_PER_M = 1e4
+"""MISSION_ITEM_INT x/y in local frames: metres * 1e4."""
+
+_INT16 = (-(2**15), 2**15 - 1)
+_INT32 = (-(2**31), 2**31 - 1)
+
+
+def _clamp_int(value: float, bounds: tuple[int, int]) -> int:
+    if not math.isfinite(value):
+        return 0
+    return max(bounds[0], min(bounds[1], round(value)))
+
+
+def usec_to_s(time_usec: Any) -> Any:
+    """Microseconds (``time_usec``, tlog stamps; int, float or numpy array) to seconds."""
+    return time_usec / USEC_PER_S
+
+
+def usec_to_boot_ms(time_usec: int) -> int:
+    """``time_boot_ms`` (uint32, wraps after 49.7 days) from microseconds."""
+    return (time_usec // USEC_PER_MS) & 0xFFFF_FFFF
 
 
 def pressure_pa_to_wire_hpa(pressure_pa: float) -> float:
-    """Absolute pressure (Pa) to the float32 hPa value HIL_SENSOR.abs_pressure carries."""
-    return float(np.float32(pressure_pa / PA_PER_HPA))
+    """Absolute pressure (Pa) to the float32 hPa of HIL_SENSOR.abs_pressure / SCALED_PRESSURE."""
+    return float32(pressure_pa / PA_PER_HPA)
 
 
 def wire_hpa_to_pressure_pa(pressure_hpa: float) -> float:
@@ -25,84 +78,181 @@ def wire_hpa_to_pressure_pa(pressure_hpa: float) -> float:
     return float(pressure_hpa) * PA_PER_HPA
 
 
-def thrust_n_to_wire_control(thrust_n: float, max_thrust_n: float) -> float:
-    """Heave thrust (N, + down) to the normalized float32 HIL_ACTUATOR_CONTROLS value in [-1, 1]."""
-    return float(np.float32(max(-1.0, min(1.0, thrust_n / max_thrust_n))))
+def temperature_c_to_cdeg(temperature_c: float) -> int:
+    """SCALED_PRESSURE.temperature (cdegC, int16); non-finite as 0."""
+    return _clamp_int(temperature_c * CDEG_PER_DEG, _INT16)
 
 
-# --- The SITL <-> autopilot link (docs/protocol.md) ----------------------------------------------
+def thrust_n_to_wire_control(thrust_n: float, full_thrust_n: float) -> float:
+    """Heave thrust (N, + down) to the normalized float32 actuator value in [-1, 1].
+
+    ``full_thrust_n`` is the thruster's full scale (the thrust at +1); non-finite thrust as 0.
+    """
+    if not math.isfinite(thrust_n):
+        return 0.0
+    return float32(max(-1.0, min(1.0, thrust_n / full_thrust_n)))
+
+
+def wire_control_to_normalized(control: float) -> float:
+    """A received normalized actuator value, clamped to [-1, 1]; non-finite as 0 (no thrust)."""
+    if not math.isfinite(control):
+        return 0.0
+    return max(-1.0, min(1.0, control))
+
+
+def depth_m_to_alt_mm(depth_m: float) -> int:
+    """HIL_STATE_QUATERNION.alt (mm, up) from depth (m, down), clamped to int32."""
+    return _clamp_int(-depth_m * MM_PER_M, _INT32)
+
+
+def rate_m_s_to_vz_cm_s(rate_m_s: float) -> int:
+    """HIL_STATE_QUATERNION.vz (cm/s, NED down) from heave rate (m/s, down), clamped to int16."""
+    return _clamp_int(rate_m_s * CM_S_PER_M_S, _INT16)
+
+
+def accel_m_s2_to_mg(accel_m_s2: float) -> int:
+    """HIL_STATE_QUATERNION.zacc (mG) from acceleration (m/s^2), clamped to int16."""
+    return _clamp_int(accel_m_s2 * MG_PER_M_S2, _INT16)
+
+
+# --- ids -------------------------------------------------------------------------------------
+
+VEHICLE_SYSID_DEFAULT = 1
+AUTOPILOT_COMPID = mavlink.MAV_COMP_ID_AUTOPILOT1
+SITL_COMPID = 200
+"""The simulator is a component of the vehicle's system (a user-range component id)."""
+GROUND_SYSID = 255
+"""The ground station's system id (MAVProxy's and QGroundControl's default)."""
+GROUND_COMPID = mavlink.MAV_COMP_ID_MISSIONPLANNER
+BROADCAST = 0
+"""target_system / target_component 0: every system / component."""
+
+
+def addressed_to(msg: Any, sysid: int, compid: int) -> bool:
+    """Whether ``msg`` is for (``sysid``, ``compid``): its targets are ours or broadcast (0).
+
+    Messages without target fields (telemetry) count as broadcast.
+    """
+    system = getattr(msg, "target_system", BROADCAST)
+    component = getattr(msg, "target_component", BROADCAST)
+    return system in (BROADCAST, sysid) and component in (BROADCAST, compid)
+
+
+# --- modes, failsafes, severities ----------------------------------------------------------------
+
+
+class Mode(enum.Enum):
+    """Flight modes; the values are HEARTBEAT.custom_mode numbers (docs/protocol.md).
+
+    DISARMED (zero thrust), DEPTH_HOLD (hold the depth at entry), AUTO (fly the mission),
+    GUIDED (go to an external depth setpoint).
+    """
+
+    DISARMED = 0
+    DEPTH_HOLD = 1
+    AUTO = 2
+    GUIDED = 3
+
+
+def mode_name(custom_mode: float | int) -> str:
+    """The mode's name for a received custom_mode, or the number itself if unknown."""
+    try:
+        return Mode(int(custom_mode)).name
+    except (ValueError, OverflowError):
+        return str(custom_mode)
+
+
+class Failsafe(enum.Flag):
+    """Active failsafes; the value is the 'ctrl' array's ``failsafe`` field."""
+
+    NONE = 0
+    SENSOR = enum.auto()
+    DEPTH_LIMIT = enum.auto()
+
+
+class Severity(enum.IntEnum):
+    """STATUSTEXT severities used here (MAV_SEVERITY)."""
+
+    CRITICAL = mavlink.MAV_SEVERITY_CRITICAL
+    WARNING = mavlink.MAV_SEVERITY_WARNING
+    NOTICE = mavlink.MAV_SEVERITY_NOTICE
+    INFO = mavlink.MAV_SEVERITY_INFO
+
+
+STATUSTEXT_MAX_LEN = 50
+
+
+def statustext_bytes(text: str) -> bytes:
+    """STATUSTEXT.text: ASCII (others replaced), at most 50 bytes."""
+    return text.encode("ascii", "replace")[:STATUSTEXT_MAX_LEN]
+
+
+def base_mode(mode: Mode) -> int:
+    """HEARTBEAT base_mode flags for ``mode``."""
+    flags = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    if mode is not Mode.DISARMED:
+        flags |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+    if mode is Mode.AUTO:
+        flags |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED
+    if mode is Mode.GUIDED:
+        flags |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+    return flags
+
+
+ARM_PARAM = 1.0
+"""MAV_CMD_COMPONENT_ARM_DISARM param1: arm."""
+DISARM_PARAM = 0.0
+"""MAV_CMD_COMPONENT_ARM_DISARM param1: disarm."""
+
+
+def is_armed(base_mode_flags: int) -> bool:
+    """Whether a received HEARTBEAT.base_mode says armed."""
+    return bool(base_mode_flags & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+VEHICLE_TYPE = mavlink.MAV_TYPE_SUBMARINE
+AUTOPILOT_TYPE = mavlink.MAV_AUTOPILOT_GENERIC
+
+
+def system_status(mode: Mode, failsafe: Failsafe) -> int:
+    """HEARTBEAT system_status: CRITICAL in a failsafe, ACTIVE armed, STANDBY disarmed."""
+    if failsafe:
+        return int(mavlink.MAV_STATE_CRITICAL)
+    return int(mavlink.MAV_STATE_ACTIVE if mode is not Mode.DISARMED else mavlink.MAV_STATE_STANDBY)
+
+
+# --- the SITL <-> autopilot link (docs/protocol.md) ----------------------------------------------
 # MAVLink 2, dialect "common", PX4's HIL message set. The autopilot binds the simulator port and
 # answers whoever sent the last HIL_SENSOR, so either side can restart without the other.
 
-MAVLINK_DIALECT = "common"
 SIM_PORT_DEFAULT = 14620
 """UDP port of the simulator link on loopback (PX4 uses TCP 4560, ArduPilot 5760/14550)."""
 AUTOPILOT_SIM_URL_DEFAULT = f"udpin:127.0.0.1:{SIM_PORT_DEFAULT}"
 SITL_URL_DEFAULT = f"udpout:127.0.0.1:{SIM_PORT_DEFAULT}"
 
-VEHICLE_SYSID_DEFAULT = 1
-AUTOPILOT_COMPID = 1  # MAV_COMP_ID_AUTOPILOT1
-SITL_COMPID = 200
-"""The simulator is a component of the vehicle's system."""
-GROUND_SYSID = 255
-
 HEAVE_CHANNEL = 0
 """HIL_ACTUATOR_CONTROLS.controls[0]: heave thrust, normalized to [-1, 1], +1 = full thrust down."""
+ACTUATOR_CHANNELS = 16
+"""HIL_ACTUATOR_CONTROLS.controls length."""
+ACTUATOR_OUTPUTS = 32
+"""ACTUATOR_OUTPUT_STATUS.actuator length."""
 
-HIL_SENSOR_ABS_PRESSURE = 1 << 9  # HIL_SENSOR_UPDATED_ABS_PRESSURE
-HIL_SENSOR_TEMPERATURE = 1 << 12  # HIL_SENSOR_UPDATED_TEMPERATURE
-HIL_SENSOR_RESET = 1 << 31  # HIL_SENSOR_UPDATED_RESET: first message of a (re)started simulator
-HIL_ACTUATOR_LOCKSTEP = 1  # HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
+HIL_SENSOR_ABS_PRESSURE = mavlink.HIL_SENSOR_UPDATED_ABS_PRESSURE
+HIL_SENSOR_TEMPERATURE = mavlink.HIL_SENSOR_UPDATED_TEMPERATURE
+HIL_SENSOR_RESET = mavlink.HIL_SENSOR_UPDATED_RESET
+"""First message of a (re)started simulator."""
+HIL_ACTUATOR_LOCKSTEP = mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
 
-SIM_TRUTH_NAME = b"sim_truth"
-"""DEBUG_FLOAT_ARRAY the SITL sends next to HIL_STATE_QUATERNION, float32 ground truth:
-[depth_m, heave_rate_m_s, heave_accel_m_s2, thrust_applied_n, disturbance_n]. For logs only."""
-SIM_TRUTH_ARRAY_ID = 1
+SIM_HEARTBEAT_TYPE = (mavlink.MAV_TYPE_GENERIC, mavlink.MAV_AUTOPILOT_INVALID)
+"""HEARTBEAT type and autopilot of the simulator component."""
 
-CTRL_ARRAY_NAME = b"ctrl"
-CTRL_ARRAY_ID = 2
-CTRL_FIELDS = ("thrust_n", "s", "s_dot", "k1", "k2", "theta1", "theta2", "depth_est_m",
-               "rate_est_m_s", "accel_est_m_s2", "depth_ref_m", "rate_ref_m_s", "accel_ref_m_s2",
-               "mode", "failsafe", "var_depth_m2", "var_rate_m2_s2", "var_accel_m2_s4")
-"""DEBUG_FLOAT_ARRAY 'ctrl' data[0..17] (float32); NaN where not flying (variances: NaN without a
-covariance, e.g. the ESO)."""
-
-TRUTH_FIELDS = ("depth_m", "heave_rate_m_s", "heave_accel_m_s2", "thrust_applied_n", "disturbance_n")
-"""DEBUG_FLOAT_ARRAY 'sim_truth' data[0..4] (float32), see SIM_TRUTH_NAME."""
-
-M_TO_MM = 1000.0
-M_S_TO_CM_S = 100.0
-MG_PER_M_S2 = 1000.0 / 9.80665
-
-
-def depth_m_to_alt_mm(depth_m: float) -> int:
-    """HIL_STATE_QUATERNION.alt (mm, up) from depth (m, down), clamped to int32."""
-    return max(-(2**31), min(2**31 - 1, round(-depth_m * M_TO_MM)))
-
-
-def rate_m_s_to_vz_cm_s(rate_m_s: float) -> int:
-    """HIL_STATE_QUATERNION.vz (cm/s, NED down) from heave rate (m/s, down), clamped to int16."""
-    return max(-32768, min(32767, round(rate_m_s * M_S_TO_CM_S)))
-
-
-def accel_m_s2_to_mg(accel_m_s2: float) -> int:
-    """HIL_STATE_QUATERNION.zacc (mG) from acceleration (m/s^2), clamped to int16."""
-    return max(-32768, min(32767, round(accel_m_s2 * MG_PER_M_S2)))
-
-
-def wire_control_to_thrust_n(control: float, max_thrust_n: float) -> float:
-    """Normalized HIL_ACTUATOR_CONTROLS value to thrust (N); non-finite counts as 0."""
-    if not math.isfinite(control):
-        return 0.0
-    return max(-1.0, min(1.0, control)) * max_thrust_n
-
-
-# --- The ground link over Eclipse Zenoh (docs/protocol.md, "Ground link") ----------------------
+# --- the ground link over Eclipse Zenoh (docs/protocol.md, "Ground link") ----------------------
 # One raw MAVLink 2 frame per sample. The autopilot publishes on .../mavlink/out what it sends,
 # takes frames for it from .../mavlink/in, and holds the liveliness token .../alive.
 
 ZENOH_PREFIX = "depthpilot/vehicle"
-ZENOH_LISTEN_DEFAULT = "tcp/127.0.0.1:7447"
+ZENOH_PORT_DEFAULT = 7447
+ZENOH_LISTEN_DEFAULT = f"tcp/127.0.0.1:{ZENOH_PORT_DEFAULT}"
 """Where the autopilot listens and the ground connects by default (loopback only)."""
 
 

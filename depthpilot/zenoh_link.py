@@ -11,14 +11,16 @@ from __future__ import annotations
 
 import contextlib
 import json
+import time
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import zenoh
 
-from depthpilot.link import mavlink
+from depthpilot.dialect import encoder
+from depthpilot.frames import FrameParser
 from depthpilot.signing import enable_signing
 from depthpilot.wire import (
     ZENOH_LISTEN_DEFAULT,
@@ -82,53 +84,16 @@ class _Writer:
 
     def __init__(self, publisher: zenoh.Publisher) -> None:
         self.publisher = publisher
-        self.frames_out = 0
 
     def write(self, buf: bytes | bytearray) -> None:
         self.publisher.put(bytes(buf))
-        self.frames_out += 1
 
 
-@dataclass
-class _Parser:
-    mav: mavlink.MAVLink
-    bad_frames: int = 0
-    frames_in: int = 0
-    last_seq: dict[tuple[int, int], int] = field(default_factory=dict)
-    lost_frames: int = 0
-
-    def parse(self, data: bytes) -> list[Any]:
-        mav = self.mav
-        try:
-            msgs = mav.parse_buffer(data) or []
-        except Exception:  # pymavlink raises assorted errors on garbage
-            self.bad_frames += 1
-            msgs = []
-        if mav.buf_len() > 0:
-            self.bad_frames += 1
-            mav.buf = bytearray()
-            mav.buf_index = 0
-            mav.expected_length = 8
-        good = []
-        for msg in msgs:
-            if msg.get_type() == "BAD_DATA" or msg.get_msgId() < 0:
-                self.bad_frames += 1
-                continue
-            self.frames_in += 1
-            src = (msg.get_srcSystem(), msg.get_srcComponent())
-            seq = msg.get_seq()
-            last = self.last_seq.get(src)
-            if last is not None:
-                self.lost_frames += (seq - last - 1) % 256
-            self.last_seq[src] = seq
-            good.append(msg)
-        return good
-
-
-def _parser() -> _Parser:
-    mav = mavlink.MAVLink(None)
-    mav.robust_parsing = True
-    return _Parser(mav)
+def _parser(signing_key: bytes | None = None) -> FrameParser:
+    parser = FrameParser(encoder(0, 0), datagrams=True)
+    if signing_key is not None:
+        enable_signing(parser.mav, signing_key)
+    return parser
 
 
 class ZenohVehicleEndpoint:
@@ -142,14 +107,13 @@ class ZenohVehicleEndpoint:
             key_mavlink_out(sysid), congestion_control=zenoh.CongestionControl.BLOCK,
             reliability=zenoh.Reliability.RELIABLE)
         self.writer = _Writer(self.publisher)
-        self.mav = mavlink.MAVLink(self.writer, srcSystem=sysid, srcComponent=compid)
+        self.mav = encoder(sysid, compid, file=self.writer)
         self.subscriber = self.session.declare_subscriber(
             key_mavlink_in(sysid), zenoh.handlers.FifoChannel(4096))
         self.token = self.session.liveliness().declare_token(key_alive(sysid))
-        self._parser = _parser()
+        self._parser = _parser(signing_key)
         if signing_key is not None:
             enable_signing(self.mav, signing_key)
-            enable_signing(self._parser.mav, signing_key)
 
     @property
     def signing_rejects(self) -> int:
@@ -162,10 +126,6 @@ class ZenohVehicleEndpoint:
 
     def send(self, msg: Any) -> None:
         """Encode with this endpoint's ids and sequence, publish as one sample."""
-        self.mav.send(msg)
-
-    def forward(self, msg: Any) -> None:
-        """Publish a message received elsewhere (re-encoded with our sequence)."""
         self.mav.send(msg)
 
     def poll(self) -> Iterator[Any]:
@@ -196,9 +156,8 @@ class ZenohGroundEndpoint:
         self.publisher = (self.session.declare_publisher(
             key_mavlink_in(sysid), congestion_control=zenoh.CongestionControl.BLOCK,
             reliability=zenoh.Reliability.RELIABLE) if sysid is not None else None)
-        self.mav = mavlink.MAVLink(_Writer(self.publisher) if self.publisher else None,
-                                   srcSystem=src_sysid, srcComponent=src_compid)
-        self._parsers: dict[str, _Parser] = {}
+        self.mav = encoder(src_sysid, src_compid, file=_Writer(self.publisher) if self.publisher else None)
+        self._parsers: dict[str, FrameParser] = {}
         self.signing_key = signing_key
         if signing_key is not None:
             enable_signing(self.mav, signing_key)
@@ -228,8 +187,6 @@ class ZenohGroundEndpoint:
             sample = self.subscriber.try_recv()
 
     def _recv_timeout(self, timeout_s: float) -> Any:
-        import time
-
         deadline = time.monotonic() + timeout_s
         while True:
             sample = self.subscriber.try_recv()
@@ -242,9 +199,7 @@ class ZenohGroundEndpoint:
         for key, data in self.samples(timeout_s):
             parser = self._parsers.get(key)
             if parser is None:
-                parser = self._parsers[key] = _parser()
-                if self.signing_key is not None:
-                    enable_signing(parser.mav, self.signing_key)
+                parser = self._parsers[key] = _parser(self.signing_key)
             yield from parser.parse(data)
 
     def stats(self) -> dict[str, int]:

@@ -2,11 +2,14 @@
 
 Input: ``streams`` maps a stream name to columns (equal-length arrays). Used when present:
 
-* ``ctrl``: ``time_usec`` (simulated) and :data:`autopilot.telemetry.CTRL_FIELDS`, optionally the
-  estimator covariance diagonal ``var_depth_m2``, ``var_rate_m2_s2``, ``var_accel_m2_s4`` and a
-  ``wall_time_s`` arrival time (maps wall to simulated time for the mission timeline).
-* ``sim_truth``: ``time_usec`` and :data:`TRUTH_FIELDS` (SITL ground truth), joined to ``ctrl``
-  on ``time_usec`` (exact match; linear interpolation only when no time matches).
+* ``ctrl``: ``time_usec`` (simulated) and the fields of :data:`depthpilot.debug_arrays.CTRL`
+  (the estimator covariance diagonal ``var_*`` optional), and a ``wall_time_s`` arrival time
+  (maps wall to simulated time for the mission timeline). The ``internal_*`` slots are named
+  per controller kind (:func:`ground.logread.named_internals`) and summarized as
+  ``<kind>_<internal>_min/_max/_final``.
+* ``sim_truth``: ``time_usec`` and the fields of :data:`depthpilot.debug_arrays.SIM_TRUTH`
+  (SITL ground truth), joined to ``ctrl`` on ``time_usec`` (exact match; linear interpolation
+  only when no time matches).
 * ``MISSION_ITEM_REACHED``: ``seq``, ``wall_time_s`` and optionally ``time_usec`` (simulated).
 * any other stream only counts frames. ``wall_time_s`` columns give the link duration.
 
@@ -28,18 +31,22 @@ from typing import Any
 
 import numpy as np
 
-from depthpilot.wire import TRUTH_FIELDS
+from depthpilot.debug_arrays import SIM_TRUTH
+from depthpilot.wire import usec_to_s
 from ground import metrics as m
+from ground.logread import named_internals
 
-GAIN_FIELDS = ("k1", "k2", "theta1", "theta2")
+TRUTH_FIELDS = SIM_TRUTH.fields
+INTERNAL_STATS = ("min", "max", "final")
 VARIANCE_FIELDS = ("var_depth_m2", "var_rate_m2_s2", "var_accel_m2_s4")
 DEFAULT_BAND_M = m.CONVERGENCE_BAND_M
 DEFAULT_HF_CUTOFF_HZ = 1.0
 
 Row = dict[str, float | str | int]
 
-# Fixed leading columns of FlightReport.rows(), in order; per-message-type link columns
-# (frames_<TYPE>, rate_<TYPE>_hz, sorted by type) follow, then ``warnings``.
+# Fixed leading columns of FlightReport.rows(), in order; the controllers' internals
+# (<kind>_<internal>_<stat>) and per-message-type link columns (frames_<TYPE>, rate_<TYPE>_hz),
+# each sorted, follow, then ``warnings``.
 CORE_COLUMNS = (
     "name", "truth", "error_source", "truth_coverage", "samples", "sim_duration_s",
     "rmse_m", "iae_m_s", "ise_m2_s", "max_abs_error_m",
@@ -48,8 +55,7 @@ CORE_COLUMNS = (
     "thrust_source", "thrust_peak_n", "thrust_mean_abs_n", "thrust_impulse_n_s", "thrust_effort_n2_s",
     "chattering_n_per_s", "hf_cutoff_hz", "thrust_hf_share",
     "est_depth_rmse_m", "est_rate_rmse_m_s", "est_accel_rmse_m_s2", "nees_mean", "nees_states",
-    *(f"{g}_{s}" for g in GAIN_FIELDS for s in ("min", "max", "final")),
-    "failsafe_time_s",
+    "controllers", "failsafe_time_s",
     "mission_items_reached", "mission_seq", "mission_sim_time_s", "mission_wall_time_s",
     "link_duration_s", "frames_total", "frames_lost",
 )
@@ -69,7 +75,7 @@ class ChangeResult:
 
 @dataclass(frozen=True, kw_only=True, slots=True)
 class GainStats:
-    """Min, max and last finite value of an adaptive gain (controller units); NaN if never logged."""
+    """Min, max and last finite value of a controller internal (its units); NaN if never logged."""
 
     min: float = math.nan
     max: float = math.nan
@@ -114,7 +120,8 @@ class FlightReport:
     est_accel_rmse_m_s2: float
     nees_mean: float
     nees_states: int
-    gains: Mapping[str, GainStats]
+    internals: Mapping[str, Mapping[str, GainStats]]
+    """Controller kind -> internal name -> statistics, for every kind flown in the log."""
     failsafe_time_s: float
     mission: tuple[MissionEvent, ...]
     frames: Mapping[str, int]
@@ -155,9 +162,7 @@ class FlightReport:
             "est_accel_rmse_m_s2": self.est_accel_rmse_m_s2, "nees_mean": self.nees_mean,
             "nees_states": self.nees_states,
         }
-        for g in GAIN_FIELDS:
-            stats = self.gains.get(g, GainStats())
-            row.update({f"{g}_min": stats.min, f"{g}_max": stats.max, f"{g}_final": stats.final})
+        row["controllers"] = ";".join(self.internals)
         row.update({
             "failsafe_time_s": self.failsafe_time_s,
             "mission_items_reached": len(self.mission),
@@ -167,6 +172,9 @@ class FlightReport:
             "link_duration_s": self.link_duration_s,
             "frames_total": int(sum(self.frames.values())), "frames_lost": self.frames_lost,
         })
+        for kind, named in self.internals.items():
+            for name, stats in named.items():
+                row.update({f"{kind}_{name}_{stat}": getattr(stats, stat) for stat in INTERNAL_STATS})
         for mtype in sorted(self.frames):
             row[f"frames_{mtype}"] = int(self.frames[mtype])
             row[f"rate_{mtype}_hz"] = float(self.rates_hz.get(mtype, math.nan))
@@ -256,7 +264,7 @@ def analyze_flight(streams: Mapping[str, Mapping[str, np.ndarray]], *, name: str
         ctrl, n_ctrl = None, 0
     order = np.argsort(usec, kind="stable")
     usec = usec[order]
-    time_s = usec / 1e6
+    time_s = usec_to_s(usec)
 
     def c(col: str) -> np.ndarray:
         return _col(ctrl, col, n_ctrl)[order]
@@ -296,7 +304,7 @@ def analyze_flight(streams: Mapping[str, Mapping[str, np.ndarray]], *, name: str
     if not np.isfinite(thrust).any():
         if truth_stream is not None and "thrust_applied_n" in truth_stream and "time_usec" in truth_stream:
             thrust_source = "applied"
-            t_u = np.asarray(truth_stream["time_usec"], dtype=float) / 1e6
+            t_u = usec_to_s(np.asarray(truth_stream["time_usec"], dtype=float))
             thrust = np.asarray(truth_stream["thrust_applied_n"], dtype=float)
             srt = np.argsort(t_u, kind="stable")
             t_u, thrust = t_u[srt], thrust[srt]
@@ -330,7 +338,8 @@ def analyze_flight(streams: Mapping[str, Mapping[str, np.ndarray]], *, name: str
         hf_cutoff_hz=hf_cutoff_hz, thrust_hf_share=m.high_frequency_power_share(tu, u, hf_cutoff_hz),
         est_depth_rmse_m=m.nan_rmse(est_err[:, 0]), est_rate_rmse_m_s=m.nan_rmse(est_err[:, 1]),
         est_accel_rmse_m_s2=m.nan_rmse(est_err[:, 2]), nees_mean=nees_mean, nees_states=len(states),
-        gains={g: _gain_stats(c(g)) for g in GAIN_FIELDS},
+        internals={kind: {name: _gain_stats(col[order]) for name, col in named.items()}
+                   for kind, named in (named_internals(ctrl) if ctrl is not None else {}).items()},
         failsafe_time_s=_time_where(time_s, c("failsafe")) if n_ctrl else math.nan,
         mission=mission, frames=frames, rates_hz=rates, frames_lost=int(lost_frames),
         link_duration_s=float(link_s) if link_s is not None else math.nan, warnings=tuple(notes))
@@ -344,7 +353,7 @@ def _mission(stream: Mapping[str, np.ndarray] | None, ctrl_wall_s: np.ndarray | 
     n = seq.size
     wall = _col(stream, "wall_time_s", n)
     if "time_usec" in stream:
-        sim = np.asarray(stream["time_usec"], dtype=float) / 1e6
+        sim = usec_to_s(np.asarray(stream["time_usec"], dtype=float))
     elif ctrl_wall_s is not None and np.isfinite(ctrl_wall_s).sum() >= 2:
         ok = np.isfinite(ctrl_wall_s)
         w, t = ctrl_wall_s[ok], ctrl_time_s[ok]
@@ -366,9 +375,11 @@ def _wall_span(streams: Mapping[str, Mapping[str, np.ndarray]]) -> float | None:
 
 
 def columns(reports: Sequence[FlightReport]) -> list[str]:
-    """Union of the reports' row keys in a stable order: core, link columns sorted, warnings."""
+    """Union of the reports' row keys in a stable order: core, internals and link columns
+    (each sorted), warnings."""
     extra = sorted({k for r in reports for k in r.rows()} - set(CORE_COLUMNS) - {"warnings"})
-    return [*CORE_COLUMNS, *extra, "warnings"]
+    link = [k for k in extra if k.startswith(("frames_", "rate_"))]
+    return [*CORE_COLUMNS, *(k for k in extra if k not in link), *link, "warnings"]
 
 
 def _missing(column: str) -> float | str | int:

@@ -6,6 +6,7 @@ import argparse
 import csv
 import sys
 from pathlib import Path
+from typing import Any
 
 from ground.analysis import FlightReport, analyze_flight, compare, to_csv_rows, to_json
 from ground.tlog_reader import TlogError, read_tlog
@@ -29,9 +30,11 @@ def analyze_logs(paths: list[Path], *, hf_cutoff_hz: float = 1.0, show_progress:
             if not path.is_file():
                 raise GroundError(f"{path}: no such file")
             task = progress.add_task(f"reading {path.name}", total=path.stat().st_size)
+            def advance(done: int, total: int, task: Any = task) -> None:
+                progress.update(task, completed=done, total=total)
+
             try:
-                data = read_tlog(path, progress=lambda done, total, task=task: progress.update(
-                    task, completed=done, total=total))
+                data = read_tlog(path, progress=advance)
             except TlogError as exc:
                 raise GroundError(str(exc)) from None
             for warning in data.warnings:
@@ -53,9 +56,9 @@ def analyze_logs(paths: list[Path], *, hf_cutoff_hz: float = 1.0, show_progress:
 KEY_ROWS = ("error_source", "samples", "sim_duration_s", "rmse_m", "iae_m_s", "ise_m2_s", "max_abs_error_m",
             "setpoint_changes", "settle_worst_s", "settle_mean_s", "overshoot_worst_m", "thrust_peak_n",
             "thrust_mean_abs_n", "thrust_impulse_n_s", "thrust_effort_n2_s", "chattering_n_per_s",
-            "thrust_hf_share", "est_depth_rmse_m", "est_rate_rmse_m_s", "nees_mean", "k1_min", "k1_max",
-            "k1_final", "k2_max", "theta1_max", "theta2_max", "mission_items_reached", "failsafe_time_s",
-            "frames_total", "frames_lost", "link_duration_s")
+            "thrust_hf_share", "est_depth_rmse_m", "est_rate_rmse_m_s", "nees_mean", "controllers",
+            "mission_items_reached", "failsafe_time_s", "frames_total", "frames_lost", "link_duration_s")
+"""Rows of the default table; every controller internal's ``_max`` row follows ``controllers``."""
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
@@ -78,13 +81,17 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     for report in reports:
         table.add_column(report.name, justify="right")
     rows = compare(reports)
-    wanted = KEY_ROWS if not args.all else tuple(row["metric"] for row in rows)
+    internal_max = [row["metric"] for row in rows if row["metric"].endswith("_max")
+                    and any(row["metric"].startswith(f"{kind}_") for r in reports for kind in r.internals)]
+    at = KEY_ROWS.index("controllers") + 1
+    key_rows = (*KEY_ROWS[:at], *internal_max, *KEY_ROWS[at:])
+    wanted = key_rows if not args.all else tuple(row["metric"] for row in rows)
     by_metric = {row["metric"]: row for row in rows}
     for metric in wanted:
-        row = by_metric.get(metric)
-        if row is None:
+        found = by_metric.get(metric)
+        if found is None:
             continue
-        table.add_row(metric, *(_fmt(row.get(r.name)) for r in reports))
+        table.add_row(metric, *(_fmt(found.get(r.name)) for r in reports))
     Console().print(table)
     if args.plot:
         print(f"plots in {args.plot}")

@@ -11,12 +11,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-from depthpilot.link import mavlink
-from depthpilot.wire import GROUND_SYSID
-from depthpilot.zenoh_link import ZenohGroundEndpoint, ZenohOptions, ground_options, open_session
-from ground.vehicle import GROUND_COMPID, GroundError, VehicleClient, discover
-
-MODE_NAMES = {0: "DISARMED", 1: "DEPTH_HOLD", 2: "AUTO", 3: "GUIDED"}
+from depthpilot.debug_arrays import CTRL
+from depthpilot.dialect import mavlink
+from depthpilot.wire import ARM_PARAM, AUTOPILOT_COMPID, DISARM_PARAM, Mode, base_mode, is_armed, mode_name
+from depthpilot.zenoh_link import ZenohOptions, ground_options
+from ground.vehicle import GroundError, VehicleClient, discover
 
 
 def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
@@ -47,7 +46,7 @@ def cmd_vehicles(args: argparse.Namespace) -> int:
 def cmd_arm(args: argparse.Namespace, arm: bool) -> int:
     vehicle = _vehicle(args)
     try:
-        vehicle.require(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if arm else 0.0,
+        vehicle.require(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, ARM_PARAM if arm else DISARM_PARAM,
                         what="arm" if arm else "disarm")
         print(f"vehicle {vehicle.sysid} {'armed' if arm else 'disarmed'}")
     finally:
@@ -55,28 +54,37 @@ def cmd_arm(args: argparse.Namespace, arm: bool) -> int:
     return 0
 
 
-def cmd_mode(args: argparse.Namespace, mode: int, what: str) -> int:
+def cmd_mode(args: argparse.Namespace, mode: Mode, what: str) -> int:
     vehicle = _vehicle(args)
     try:
-        vehicle.require(mavlink.MAV_CMD_DO_SET_MODE, float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
-                        float(mode), what=what)
-        print(f"vehicle {vehicle.sysid}: {MODE_NAMES[mode]}")
+        vehicle.require(mavlink.MAV_CMD_DO_SET_MODE, float(base_mode(mode)), float(mode.value), what=what)
+        print(f"vehicle {vehicle.sysid}: {mode.name}")
     finally:
         vehicle.close()
     return 0
+
+
+GOTO_TYPE_MASK = (mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
+                  | mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
+                  | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
+                  | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+                  | mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+                  | mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+"""SET_POSITION_TARGET_LOCAL_NED type_mask of a depth setpoint: everything ignored but z."""
 
 
 def cmd_goto(args: argparse.Namespace) -> int:
     vehicle = _vehicle(args)
     try:
         depth = float(args.depth)
-        mask = 0xFFF & ~mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE
+        mask = GOTO_TYPE_MASK
         msg = vehicle.mav.set_position_target_local_ned_encode(
-            0, vehicle.sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, mask, 0, 0, depth, 0, 0, 0, 0, 0, 0, 0, 0)
+            0, vehicle.sysid, AUTOPILOT_COMPID, mavlink.MAV_FRAME_LOCAL_NED, mask, 0, 0, depth,
+            0, 0, 0, 0, 0, 0, 0, 0)
         for _ in range(3):
             vehicle.send(msg)
             reply = vehicle.wait_for(lambda m: (
-                m.get_type() == "HEARTBEAT" and m.custom_mode == 3) or (
+                m.get_type() == "HEARTBEAT" and m.custom_mode == Mode.GUIDED.value) or (
                 m.get_type() == "STATUSTEXT" and "refused" in m.text) or (
                 m.get_type() == "POSITION_TARGET_LOCAL_NED" and abs(m.z - depth) < 1e-3), 1.5)
             if reply is None:
@@ -113,11 +121,12 @@ def cmd_param(args: argparse.Namespace) -> int:
 
 def cmd_mission(args: argparse.Namespace) -> int:
     from ground import mission_client, mission_files
+    from ground.mission_client import Target
 
     if args.mission_cmd == "upload":
         items = mission_files.load_mission_file(Path(args.file))  # validate before connecting
     vehicle = _vehicle(args)
-    target = (vehicle.sysid, 1)
+    target = Target(vehicle.sysid, AUTOPILOT_COMPID)
     try:
         if args.mission_cmd == "upload":
             mission_client.upload(vehicle, vehicle.mav, items, target)
@@ -171,15 +180,15 @@ def cmd_status(args: argparse.Namespace) -> int:
 
     def absorb(msg: Any) -> None:
         mtype = msg.get_type()
-        if mtype == "HEARTBEAT" and msg.get_srcComponent() == 1:
-            state["mode"] = MODE_NAMES.get(msg.custom_mode, str(msg.custom_mode))
-            state["armed"] = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        if mtype == "HEARTBEAT" and msg.get_srcComponent() == AUTOPILOT_COMPID:
+            state["mode"] = mode_name(msg.custom_mode)
+            state["armed"] = is_armed(msg.base_mode)
         elif mtype == "LOCAL_POSITION_NED":
             state["depth_m"] = msg.z
         elif mtype == "POSITION_TARGET_LOCAL_NED":
             state["setpoint_m"] = msg.z
-        elif mtype == "DEBUG_FLOAT_ARRAY" and msg.name == "ctrl":
-            state["thrust_n"] = msg.data[0]
+        elif mtype == "DEBUG_FLOAT_ARRAY" and msg.name == CTRL.name and msg.array_id == CTRL.array_id:
+            state["thrust_n"] = CTRL.decode(msg.data)["thrust_n"]
         elif mtype == "MISSION_CURRENT":
             state["mission_seq"] = msg.seq
         stats = vehicle.link.stats()
@@ -189,7 +198,11 @@ def cmd_status(args: argparse.Namespace) -> int:
     end = time.monotonic() + (args.duration if args.duration else float("inf"))
     try:
         if args.once:
-            got_heartbeat = vehicle.wait_for(lambda m: (absorb(m), m.get_type() == "HEARTBEAT")[1], 3.0)
+            def heartbeat(m: Any) -> bool:
+                absorb(m)
+                return bool(m.get_type() == "HEARTBEAT")
+
+            got_heartbeat = vehicle.wait_for(heartbeat, 3.0)
             if got_heartbeat is None:
                 raise GroundError("timeout: no HEARTBEAT")
             settle = time.monotonic() + 0.3
@@ -212,86 +225,20 @@ def cmd_status(args: argparse.Namespace) -> int:
     return 0
 
 
-def frame_msgid(frame: bytes) -> int | None:
-    """Message id from a raw MAVLink 1/2 header, without decoding."""
-    if len(frame) >= 10 and frame[0] == 0xFD:
-        return frame[7] | frame[8] << 8 | frame[9] << 16
-    if len(frame) >= 6 and frame[0] == 0xFE:
-        return frame[5]
-    return None
-
-
-def record_tlog(options: ZenohOptions, path: Path, *, sysid: int | None, duration_s: float | None,
-                stop: Any = None, live: bool = True, stop_after: Any = None,
-                ready: Any = None) -> dict[str, float]:
-    """Write every frame of vehicle ``sysid`` (all vehicles when None) to ``path`` until
-    ``duration_s`` passes, ``stop()`` is true, or a frame for which ``stop_after(frame)`` holds was
-    written.
-    ``ready()`` is called once subscribed. Returns frames, rate and frames lost."""
-    from rich.console import Console
-    from rich.live import Live
-
-    from ground.tlog import TlogWriter
-
-    session = open_session(options)
-    link = ZenohGroundEndpoint(options, sysid=sysid, src_sysid=GROUND_SYSID, src_compid=GROUND_COMPID,
-                               session=session)
-    writer = TlogWriter(path)
-    if ready is not None:
-        ready()
-    start = time.monotonic()
-    end = start + duration_s if duration_s else float("inf")
-
-    gap = {"last": None, "max": 0.0}
-
-    def line() -> str:
-        c = writer.counter
-        elapsed = max(1e-9, time.monotonic() - start)
-        return (f"{path}: {c.frames} frames, {c.frames / elapsed:.0f} frames/s, "
-                f"{c.lost} lost (sequence gaps), {c.bad} bad, longest silence {gap['max']:.2f} s")
-
-    console = Console(stderr=True)
-    try:
-        with Live(line(), console=console, refresh_per_second=4, transient=not live) as status:
-            last = 0.0
-            finished = False
-            while not finished and time.monotonic() < end and not (stop is not None and stop()):
-                for _, frame in link.samples(0.05):
-                    writer.write(frame)
-                    arrived = time.monotonic()
-                    if gap["last"] is not None:
-                        gap["max"] = max(gap["max"], arrived - gap["last"])
-                    gap["last"] = arrived
-                    if stop_after is not None and stop_after(frame):
-                        finished = True
-                        break
-                now = time.monotonic()
-                if now - last > 0.25:
-                    status.update(line())
-                    last = now
-            if not finished:
-                for _, frame in link.samples(0.0):
-                    writer.write(frame)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        writer.close()
-        link.close()
-        session.close()
-    elapsed = time.monotonic() - start
-    c = writer.counter
-    return {"frames": c.frames, "rate_hz": c.frames / elapsed if elapsed else 0.0, "lost": c.lost,
-            "bad": c.bad, "duration_s": elapsed, "longest_silence_s": gap["max"]}
-
-
 def cmd_log(args: argparse.Namespace) -> int:
     path = Path(args.file)
     if path.suffix != ".tlog":
         raise GroundError(f"{path}: the log file must end in .tlog")
     if not path.parent.exists():
         raise GroundError(f"{path.parent}: no such directory")
-    result = record_tlog(zenoh_options(args), path, sysid=args.sysid, duration_s=args.duration)
-    print(f"{path}: {result['frames']} frames in {result['duration_s']:.1f} s "
-          f"({result['rate_hz']:.0f}/s), {result['lost']} lost, longest silence "
-          f"{result['longest_silence_s']:.2f} s")
+    from rich.console import Console
+    from rich.live import Live
+
+    from ground.recorder import record_tlog
+
+    with Live(f"{path}: waiting for frames", console=Console(stderr=True), refresh_per_second=4) as live:
+        result = record_tlog(zenoh_options(args), path, sysid=args.sysid, duration_s=args.duration,
+                             status=live.update)
+    print(f"{path}: {result.frames} frames in {result.duration_s:.1f} s ({result.rate_hz:.0f}/s), "
+          f"{result.lost} lost, longest silence {result.longest_silence_s:.2f} s")
     return 0

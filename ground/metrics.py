@@ -165,10 +165,6 @@ class SetpointChange:
         """+1 descending (deeper), -1 ascending."""
         return 1 if self.to_m > self.from_m else -1
 
-    @property
-    def size_m(self) -> float:
-        return abs(self.to_m - self.from_m)
-
 
 def setpoint_changes(time_s: np.ndarray, ref_depth_m: np.ndarray, *, tol_m: float = 1e-7,
                      min_move_m: float = 1e-3) -> tuple[SetpointChange, ...]:
@@ -262,7 +258,3 @@ def mean_nees(errors: np.ndarray, variances: np.ndarray) -> float:
     values = values[np.isfinite(values)]
     return float(values.mean()) if values.size else math.nan
 
-
-def estimator_rmse(estimate: np.ndarray, truth: np.ndarray) -> float:
-    """RMSE of ``estimate - truth`` over the samples where both are finite (unit of the inputs)."""
-    return nan_rmse(np.asarray(estimate, dtype=float) - np.asarray(truth, dtype=float))

@@ -14,10 +14,9 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple, Protocol
 
-from autopilot.mission_items import MissionItem, MissionItemError, MissionResult, result_name
-from autopilot.mission_protocol import NO_MISSION_TOTAL
-from depthpilot.link import mavlink
-from depthpilot.wire import AUTOPILOT_COMPID, VEHICLE_SYSID_DEFAULT
+from depthpilot.dialect import mavlink
+from depthpilot.missions import NO_MISSION_TOTAL, MissionItem, MissionItemError, MissionResult, result_name
+from depthpilot.wire import AUTOPILOT_COMPID, VEHICLE_SYSID_DEFAULT, addressed_to
 
 _MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 _DRAIN_LIMIT = 10_000
@@ -86,9 +85,7 @@ class _Session:
         t = self.target
         if msg.get_srcSystem() != t.system_id or (t.component_id and msg.get_srcComponent() != t.component_id):
             return False
-        system = getattr(msg, "target_system", 0)
-        component = getattr(msg, "target_component", 0)
-        return system in (0, self.mav.srcSystem) and component in (0, self.mav.srcComponent)
+        return addressed_to(msg, self.mav.srcSystem, self.mav.srcComponent)
 
     def next(self, waiting_for: str) -> Any:
         """The next message from the target, repeating the last message on each timeout."""

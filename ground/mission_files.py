@@ -1,8 +1,8 @@
 """Mission files: QGC WPL 110 (read and written by pymavlink's mavwp) and a TOML depth format.
 
 Both load into :class:`MissionItem` lists with home at seq 0, validated as the vehicle will
-validate them (:func:`autopilot.mission_items.items_to_mission`, with ``depth_limit_m`` if
-given). Errors are :class:`MissionFileError` naming the file and, where it can be found, the line.
+validate them (:func:`depthpilot.missions.decode_items`, with ``depth_limit_m`` if given).
+Errors are :class:`MissionFileError` naming the file and, where it can be found, the line.
 The TOML format is documented in docs/missions.md::
 
     [mission]
@@ -22,25 +22,22 @@ from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, NoReturn, TextIO
 
-from pymavlink import mavutil, mavwp
+from pymavlink import mavwp
 
-from autopilot.mission_items import (
+from depthpilot.dialect import mavlink
+from depthpilot.missions import (
     RELATIVE_ALT_FRAMES,
     MissionItem,
     MissionItemError,
     MissionResult,
+    decode_items,
     home_item,
-    items_to_mission,
     loiter_item,
     speed_item,
     surface_item,
     waypoint_item,
     xy_scale,
 )
-from depthpilot.link import mavlink
-from depthpilot.wire import MAVLINK_DIALECT
-
-WPL_HEADER = "QGC WPL 110"
 
 
 class MissionFileError(ValueError):
@@ -76,19 +73,12 @@ _RESULT_KEY = {MissionResult.INVALID_PARAM7: "depth_m", MissionResult.DENIED: "d
 
 def _validate(items: Sequence[MissionItem], depth_limit_m: float, line_of: Any, path: str | Path) -> None:
     try:
-        items_to_mission(items, depth_limit_m)
+        decode_items(items, depth_limit_m)
     except MissionItemError as exc:
         raise MissionFileError(path, line_of(exc), str(exc)) from None
 
 
 # -- QGC WPL ------------------------------------------------------------------------------------
-
-
-def _mavwp_ready() -> None:
-    """mavwp builds MAVLink 2 messages when MAVLINK20 is set (depthpilot.link sets it), from
-    ``mavutil.mavlink``: reload that as MAVLink 2 if mavutil was imported before the variable was set."""
-    if mavutil.mavlink20() and mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":
-        mavutil.set_dialect(MAVLINK_DIALECT)
 
 
 class _LineError(Exception):
@@ -129,8 +119,11 @@ class _Loader(mavwp.MAVWPLoader):  # type: ignore[misc]
 
 
 def load_qgc_wpl(path: str | Path, *, depth_limit_m: float = math.inf) -> list[MissionItem]:
-    """Items of a QGC WPL file (parsed by mavwp; the file's seq column is renumbered 0..n-1)."""
-    _mavwp_ready()
+    """Items of a QGC WPL file (parsed by mavwp; the file's seq column is renumbered 0..n-1).
+
+    mavwp builds MISSION_ITEM messages of whatever dialect mavutil has loaded; only their fields
+    are read here (:meth:`MissionItem.from_message`), so the dialect does not matter.
+    """
     loader = _Loader()
     try:
         loader.load(str(path))
@@ -152,7 +145,6 @@ def load_qgc_wpl(path: str | Path, *, depth_limit_m: float = math.inf) -> list[M
 
 def save_qgc_wpl(items: Iterable[MissionItem], path: str | Path) -> None:
     """Write ``items`` as QGC WPL 110 through mavwp (6 decimals: lat/lon to 1e-6 deg)."""
-    _mavwp_ready()
     loader = mavwp.MAVWPLoader()
     for i, item in enumerate(items):
         if item.seq != i:
@@ -283,7 +275,7 @@ def loads_toml(text: str, path: str | Path = "<string>", *,
         return lines.line(exc.seq - 1, _RESULT_KEY.get(exc.result))
 
     try:
-        items_to_mission(items, depth_limit_m)
+        decode_items(items, depth_limit_m)
     except MissionItemError as exc:
         raise MissionFileError(path, line_of(exc), f"mission.item[{exc.seq - 1}]: {exc.detail}"
                                f" ({exc.result.mav_name})") from None

@@ -6,7 +6,7 @@ import math
 import time
 from typing import Any
 
-from depthpilot.link import mavlink
+from depthpilot.dialect import mavlink
 from depthpilot.wire import AUTOPILOT_COMPID
 from ground.vehicle import GroundError, VehicleClient
 

@@ -9,29 +9,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from ground.inprocess import RunRecord
-
-
-def plot_scenario(record: RunRecord, title: str, path: Path) -> None:
-    """The paper's figure layout: (a) depth, desired depth and error; (b) thrust."""
-    fig, (ax_z, ax_u) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
-    t = record.time_s
-    ax_z.plot(t, record.depth_true_m, label="depth z (truth)", lw=1.2)
-    ax_z.plot(t, record.depth_ref_m, "--", label="desired depth $z_d$", lw=1.2)
-    ax_z.plot(t, record.error_m, label=r"error $z - z_d$", lw=1.0)
-    ax_z.set_ylabel("depth, + down (m)")
-    ax_z.set_title("(a) vertical displacement and tracking error")
-    ax_z.grid(True, alpha=0.3)
-    ax_z.legend(loc="best", fontsize=8)
-    ax_u.plot(t, record.thrust_n, lw=0.8, color="tab:red")
-    ax_u.set_xlabel("time (s)")
-    ax_u.set_ylabel("thrust u, + down (N)")
-    ax_u.set_title("(b) control input (thrust force)")
-    ax_u.grid(True, alpha=0.3)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+from depthpilot.wire import CM_PER_M, CM_S_PER_M_S, usec_to_s
+from ground.logread import named_internals
 
 
 def _joined(streams: dict, name: str) -> dict:
@@ -42,7 +21,7 @@ def _joined(streams: dict, name: str) -> dict:
     if ctrl is None or len(ctrl.get("time_usec", ())) == 0:
         raise ValueError(f"{name}: no 'ctrl' telemetry to plot")
     t_usec = np.asarray(ctrl["time_usec"], dtype=np.int64)
-    out = {"time_s": t_usec / 1e6, **{k: np.asarray(v, dtype=float) for k, v in ctrl.items()
+    out = {"time_s": usec_to_s(t_usec), **{k: np.asarray(v, dtype=float) for k, v in ctrl.items()
                                       if np.asarray(v).dtype.kind in "fiub"}}
     truth = streams.get("sim_truth")
     for col in ("depth_m", "heave_rate_m_s"):
@@ -89,7 +68,7 @@ def plot_log(streams: dict, out_dir: Path, name: str) -> list[Path]:
     ax.grid(True, alpha=0.3)
     save(fig, "depth")
     fig, ax = plt.subplots(figsize=(9, 3.5))
-    ax.plot(t, (depth - d["depth_ref_m"]) * 100.0, color="tab:green")
+    ax.plot(t, (depth - d["depth_ref_m"]) * CM_PER_M, color="tab:green")
     ax.set(xlabel="simulated time (s)", ylabel="error z - z_d (cm)",
            title=f"{name}: tracking error vs {source}")
     ax.grid(True, alpha=0.3)
@@ -99,18 +78,22 @@ def plot_log(streams: dict, out_dir: Path, name: str) -> list[Path]:
     ax.set(xlabel="simulated time (s)", ylabel="thrust, + down (N)", title=f"{name}: thrust command")
     ax.grid(True, alpha=0.3)
     save(fig, "thrust")
-    fig, ax = plt.subplots(figsize=(9, 3.5))
-    gains = (("k1", "k1 (N s/m)"), ("k2", "k2 (N s^2/m)"), ("theta1", "theta1"), ("theta2", "theta2"))
-    for col, label in gains:
-        ax.plot(t, d[col], label=label)
-    ax.set(xlabel="simulated time (s)", ylabel="gain (controller units)", title=f"{name}: controller gains")
-    ax.legend(fontsize=8)
-    ax.grid(True, alpha=0.3)
-    save(fig, "gains")
+    for kind, internals in named_internals(streams["ctrl"]).items():
+        fig, axes = plt.subplots(len(internals), 1, figsize=(9, 1.6 * len(internals) + 1), sharex=True,
+                                 squeeze=False)
+        order = np.argsort(np.asarray(streams["ctrl"]["time_usec"], dtype=np.int64), kind="stable")
+        t_raw = usec_to_s(np.asarray(streams["ctrl"]["time_usec"], dtype=np.int64)[order])
+        for ax, (label, col) in zip(axes[:, 0], internals.items(), strict=True):
+            ax.plot(t_raw, col[order], lw=0.8)
+            ax.set_ylabel(label, fontsize=8)
+            ax.grid(True, alpha=0.3)
+        axes[0, 0].set_title(f"{name}: {kind} controller internals (units: docs/protocol.md)")
+        axes[-1, 0].set_xlabel("simulated time (s)")
+        save(fig, f"{kind}_internals")
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
-    a1.plot(t, (d["depth_est_m"] - d["truth_depth_m"]) * 100.0)
+    a1.plot(t, (d["depth_est_m"] - d["truth_depth_m"]) * CM_PER_M)
     a1.set(ylabel="depth error (cm)", title=f"{name}: estimator minus SITL truth")
-    a2.plot(t, (d["rate_est_m_s"] - d["truth_heave_rate_m_s"]) * 100.0)
+    a2.plot(t, (d["rate_est_m_s"] - d["truth_heave_rate_m_s"]) * CM_S_PER_M_S)
     a2.set(xlabel="simulated time (s)", ylabel="heave-rate error (cm/s)")
     for a in (a1, a2):
         a.grid(True, alpha=0.3)

@@ -10,36 +10,13 @@ from __future__ import annotations
 
 import struct
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO
 
+from depthpilot.frames import SequenceCounter
+
 _TS = struct.Struct(">Q")
-MAGIC_V2, MAGIC_V1 = 0xFD, 0xFE
-
-
-@dataclass
-class SequenceCounter:
-    """Frames and sequence gaps per (sysid, compid)."""
-
-    frames: int = 0
-    lost: int = 0
-    bad: int = 0
-    _last: dict[tuple[int, int], int] = field(default_factory=dict)
-
-    def add(self, frame: bytes) -> None:
-        if len(frame) >= 8 and frame[0] == MAGIC_V2:
-            seq, src = frame[4], (frame[5], frame[6])
-        elif len(frame) >= 6 and frame[0] == MAGIC_V1:
-            seq, src = frame[2], (frame[3], frame[4])
-        else:
-            self.bad += 1
-            return
-        self.frames += 1
-        last = self._last.get(src)
-        if last is not None:
-            self.lost += (seq - last - 1) % 256
-        self._last[src] = seq
+_NS_PER_US = 1000
 
 
 class TlogWriter:
@@ -51,11 +28,15 @@ class TlogWriter:
         self.flush_s = flush_s
         self._last_flush = time.monotonic()
         self.counter = SequenceCounter()
+        self.bad = 0
+        """Records whose bytes are not a MAVLink frame (written anyway, as received)."""
 
     def write(self, frame: bytes, time_us: int | None = None) -> None:
-        stamp = time.time_ns() // 1000 if time_us is None else time_us
+        """Append ``frame`` stamped ``time_us`` (us since the epoch; default: now)."""
+        stamp = time.time_ns() // _NS_PER_US if time_us is None else time_us
         self._fh.write(_TS.pack(stamp) + frame)
-        self.counter.add(frame)
+        if not self.counter.add_frame(frame):
+            self.bad += 1
         now = time.monotonic()
         if now - self._last_flush >= self.flush_s:
             self._fh.flush()

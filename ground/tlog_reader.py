@@ -29,18 +29,20 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from fastcrc import crc16 as _fastcrc16
 
-from depthpilot.link import mavlink
-from depthpilot.wire import CTRL_ARRAY_NAME, CTRL_FIELDS, SIM_TRUTH_NAME, TRUTH_FIELDS
+from depthpilot.debug_arrays import CTRL, CTRL_V1, SIM_TRUTH, ctrl_from_v1
+from depthpilot.dialect import mavlink
+from depthpilot.wire import usec_to_s
 
-__all__ = ["TRUTH_FIELDS", "WANTED_TYPES", "TlogData", "TlogError", "read_tlog"]
+__all__ = ["WANTED_TYPES", "TlogData", "TlogError", "read_tlog"]
 
 
 WANTED_TYPES = ("DEBUG_FLOAT_ARRAY", "LOCAL_POSITION_NED", "POSITION_TARGET_LOCAL_NED",
                 "HIL_STATE_QUATERNION", "SCALED_PRESSURE", "ACTUATOR_OUTPUT_STATUS", "SYS_STATUS",
                 "HEARTBEAT", "MISSION_CURRENT", "MISSION_ITEM_REACHED", "STATUSTEXT", "COMMAND_ACK")
 """Message types decoded by default. DEBUG_FLOAT_ARRAY is split into the streams 'ctrl',
-'sim_truth' and 'DEBUG_FLOAT_ARRAY' (any other name)."""
+'sim_truth' and 'DEBUG_FLOAT_ARRAY' (any other array)."""
 
 MAGIC_V2, MAGIC_V1 = 0xFD, 0xFE
 _TS_LEN = 8
@@ -68,8 +70,8 @@ class TlogData:
     requested key is present, possibly with zero rows. Columns: ``wall_time_s`` (receive time,
     s since the epoch, float64; NaN where the record's timestamp was implausible), ``sysid``,
     ``compid``, then the message's fields under their MAVLink names (arrays as 2-D columns, text
-    as str arrays); 'ctrl' and 'sim_truth' replace ``data`` by the names in CTRL_FIELDS and
-    TRUTH_FIELDS.
+    as str arrays); 'ctrl' and 'sim_truth' replace ``data`` by their layout's field names
+    (:data:`depthpilot.debug_arrays.CTRL`, :data:`~depthpilot.debug_arrays.SIM_TRUTH`).
     """
 
     path: Path
@@ -160,21 +162,9 @@ def _crc_table() -> np.ndarray:
 _CRC_TABLE = _crc_table()
 
 
-def _x25(data: bytes | bytearray | memoryview, crc: int = 0xFFFF) -> int:
+def _crc(data: bytes | bytearray | memoryview, crc: int = 0xFFFF) -> int:
     """X.25 CRC (CRC-16/MCRF4XX) of one buffer, for the rare per-frame checks while resyncing."""
-    table = _CRC_TABLE
-    for b in bytes(data):
-        crc = (crc >> 8) ^ int(table[(crc ^ b) & 0xFF])
-    return crc
-
-
-try:  # fastcrc is a dependency; keep the pure fallback for odd installs.
-    from fastcrc import crc16 as _fastcrc16
-
-    def _crc(data: bytes | bytearray | memoryview, crc: int = 0xFFFF) -> int:
-        return int(_fastcrc16.mcrf4xx(bytes(data), crc))
-except ImportError:  # pragma: no cover
-    _crc = _x25
+    return int(_fastcrc16.mcrf4xx(bytes(data), crc))
 
 
 # --- scan ------------------------------------------------------------------------------------
@@ -347,16 +337,32 @@ def _columns(layout: _Layout, payload: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def _split_debug_arrays(cols: dict[str, np.ndarray], streams: dict[str, dict[str, np.ndarray]]) -> None:
-    """DEBUG_FLOAT_ARRAY rows into 'ctrl', 'sim_truth' (named data columns) and the rest."""
-    names_col = cols["name"]
-    ctrl, truth = CTRL_ARRAY_NAME.decode(), SIM_TRUTH_NAME.decode()
-    for key, names in ((ctrl, CTRL_FIELDS), (truth, TRUTH_FIELDS)):
-        mask = names_col == key
-        sub = {k: v[mask] for k, v in cols.items() if k != "data"}
-        data = cols["data"][mask]
-        sub.update({f: np.ascontiguousarray(data[:, i]) for i, f in enumerate(names)})
-        streams[key] = sub
-    other = (names_col != ctrl) & (names_col != truth)
+    """DEBUG_FLOAT_ARRAY rows into 'ctrl' and 'sim_truth' (data columns named by their layout,
+    ``depthpilot/debug_arrays.py``; old 'ctrl' layouts decoded into the current one) and the rest."""
+    names_col, ids_col, data = cols["name"], cols["array_id"], cols["data"]
+    meta = [k for k in cols if k != "data"]
+
+    def rows(mask: np.ndarray) -> dict[str, np.ndarray]:
+        return {k: cols[k][mask] for k in meta}
+
+    ctrl_mask = (names_col == CTRL.name) & (ids_col == CTRL.array_id)
+    legacy_mask = (names_col == CTRL_V1.name) & (ids_col == CTRL_V1.array_id)
+    truth_mask = (names_col == SIM_TRUTH.name) & (ids_col == SIM_TRUTH.array_id)
+    truth = rows(truth_mask)
+    truth.update({k: np.ascontiguousarray(v) for k, v in SIM_TRUTH.columns(data[truth_mask]).items()})
+    streams[SIM_TRUTH.name] = truth
+    ctrl = rows(ctrl_mask)
+    ctrl.update({k: np.ascontiguousarray(v) for k, v in CTRL.columns(data[ctrl_mask]).items()})
+    if legacy_mask.any():
+        old = rows(legacy_mask)
+        nan = np.full(int(legacy_mask.sum()), np.nan, dtype=np.float32)
+        v1 = {k: np.ascontiguousarray(v) for k, v in CTRL_V1.columns(data[legacy_mask]).items()}
+        old.update(ctrl_from_v1(v1, nan))
+        both = np.concatenate([np.flatnonzero(ctrl_mask), np.flatnonzero(legacy_mask)])
+        order = np.argsort(both, kind="stable")  # back to file order
+        ctrl = {k: np.concatenate([ctrl[k], old[k]])[order] for k in ctrl}
+    streams[CTRL.name] = ctrl
+    other = ~(ctrl_mask | legacy_mask | truth_mask)
     streams["DEBUG_FLOAT_ARRAY"] = {k: v[other] for k, v in cols.items()}
 
 
@@ -430,11 +436,11 @@ def read_tlog(path: str | Path, *, progress: Callable[[int, int], None] | None =
     ts_us = _gather(u8, starts, _TS_LEN).view(">u8").reshape(-1).astype(np.int64)
     median_us = int(np.median(ts_us[good]))
     plausible = np.abs(ts_us - median_us) <= _PLAUSIBLE_WINDOW_US
-    wall_time_s = np.where(plausible, ts_us / 1e6, np.nan)
+    wall_time_s = np.where(plausible, usec_to_s(ts_us), np.nan)
     bad_ts = int((good & ~plausible).sum())
     valid_ts = ts_us[good & plausible]
-    start_time_s = float(valid_ts.min()) / 1e6
-    duration_s = float(valid_ts.max() - valid_ts.min()) / 1e6
+    start_time_s = float(usec_to_s(float(valid_ts.min())))
+    duration_s = float(usec_to_s(float(valid_ts.max() - valid_ts.min())))
 
     # Counts and sequence gaps over the good frames.
     gid = msg_id[good]

@@ -6,11 +6,9 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from depthpilot.link import mavlink
-from depthpilot.wire import AUTOPILOT_COMPID, GROUND_SYSID
+from depthpilot.dialect import mavlink
+from depthpilot.wire import AUTOPILOT_COMPID, GROUND_COMPID, GROUND_SYSID
 from depthpilot.zenoh_link import ZenohGroundEndpoint, ZenohOptions, open_session
-
-GROUND_COMPID = 190  # MAV_COMP_ID_MISSIONPLANNER
 
 
 class GroundError(RuntimeError):

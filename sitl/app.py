@@ -22,25 +22,27 @@ from typing import Any
 
 import numpy as np
 
-from depthpilot.link import MavEndpoint, mavlink
+from depthpilot.debug_arrays import SIM_TRUTH
+from depthpilot.dialect import mavlink
+from depthpilot.link import MavEndpoint, open_endpoint
 from depthpilot.wire import (
     HEAVE_CHANNEL,
     HIL_SENSOR_ABS_PRESSURE,
     HIL_SENSOR_RESET,
     HIL_SENSOR_TEMPERATURE,
-    SIM_TRUTH_ARRAY_ID,
-    SIM_TRUTH_NAME,
+    SIM_HEARTBEAT_TYPE,
     SITL_COMPID,
+    Severity,
     accel_m_s2_to_mg,
     depth_m_to_alt_mm,
     pressure_pa_to_wire_hpa,
     rate_m_s_to_vz_cm_s,
-    wire_control_to_thrust_n,
+    statustext_bytes,
+    wire_control_to_normalized,
 )
 from sitl.config import SitlConfig
 from sitl.sim import VehicleSim
 
-PA_PER_HPA = 100.0
 SPIN_S = 0.002
 """Busy-poll window while waiting for the lockstep answer (s)."""
 
@@ -93,17 +95,17 @@ class SitlStats:
 class SitlApp:
     """One simulator process. :meth:`run` returns when ``duration_s`` of simulated time passed."""
 
-    def __init__(self, config: SitlConfig, options: SitlOptions) -> None:
+    def __init__(self, config: SitlConfig, options: SitlOptions, *, link: MavEndpoint | None = None) -> None:
+        """``link`` replaces the endpoint opened from ``options.link_url`` (tests inject one)."""
         self.config = config
         self.options = options
         self.sim = VehicleSim(config)
-        self.link = MavEndpoint(options.link_url, sysid=options.sysid, compid=SITL_COMPID)
-        self.monitor = (MavEndpoint(options.monitor_url, sysid=options.sysid, compid=SITL_COMPID)
+        self.link = link or open_endpoint(options.link_url, sysid=options.sysid, compid=SITL_COMPID)
+        self.monitor = (open_endpoint(options.monitor_url, sysid=options.sysid, compid=SITL_COMPID)
                         if options.monitor_url else None)
         self.stats = SitlStats()
         self.command = 0.0
         self.autopilot_alive = False
-        self._ever_answered = False
         self._first = True
         self._last_heartbeat_wall = -math.inf
         self._last_sensor_msg: Any = None
@@ -120,15 +122,13 @@ class SitlApp:
         if self.monitor is not None:
             self.monitor.send(msg)
 
-    def _statustext(self, severity: int, text: str) -> None:
-        self._send_all(self.link.mav.statustext_encode(severity, text.encode()[:50]))
+    def _statustext(self, severity: Severity, text: str) -> None:
+        self._send_all(self.link.mav.statustext_encode(severity, statustext_bytes(text)))
 
     def _heartbeat(self, now: float) -> None:
         if now - self._last_heartbeat_wall >= 1.0:
             self._last_heartbeat_wall = now
-            self._send_all(self.link.mav.heartbeat_encode(
-                mavlink.MAV_TYPE_GENERIC, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                mavlink.MAV_STATE_ACTIVE))
+            self._send_all(self.link.mav.heartbeat_encode(*SIM_HEARTBEAT_TYPE, 0, 0, mavlink.MAV_STATE_ACTIVE))
 
     def _send_sensor(self) -> int:
         sim = self.sim
@@ -157,16 +157,16 @@ class SitlApp:
             t_usec, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0, 0, depth_m_to_alt_mm(truth.depth_m),
             0, 0, rate_m_s_to_vz_cm_s(truth.heave_rate_m_s), 0, 0, 0, 0,
             accel_m_s2_to_mg(truth.heave_accel_m_s2)))
-        data = [truth.depth_m, truth.heave_rate_m_s, truth.heave_accel_m_s2,
-                self.sim.thruster.thrust_n, self.sim.last_disturbance_n] + [0.0] * 53
-        self._send_all(mav.debug_float_array_encode(t_usec, SIM_TRUTH_NAME, SIM_TRUTH_ARRAY_ID, data))
+        data = SIM_TRUTH.encode_row((truth.depth_m, truth.heave_rate_m_s, truth.heave_accel_m_s2,
+                                     self.sim.thruster.thrust_n, self.sim.last_disturbance_n))
+        self._send_all(mav.debug_float_array_encode(t_usec, SIM_TRUTH.wire_name, SIM_TRUTH.array_id, data))
 
     def _take_answer(self, msg: Any, t_usec: int) -> bool:
         if msg.get_type() != "HIL_ACTUATOR_CONTROLS":
             return False
         if msg.time_usec != t_usec:
             return False  # an answer to an older request (e.g. from before a restart)
-        self.command = wire_control_to_thrust_n(msg.controls[HEAVE_CHANNEL], 1.0)
+        self.command = wire_control_to_normalized(msg.controls[HEAVE_CHANNEL])
         return True
 
     def _await_answer(self, t_usec: int, sent_ns: int) -> bool:
@@ -211,7 +211,7 @@ class SitlApp:
         if opts.wait_for_autopilot:
             self._wait_for_first_answer()
             self._send_truth(sim.time_usec)
-            self.autopilot_alive = self._ever_answered = True
+            self.autopilot_alive = True
             self._first = False
             sim.advance(self.command, sim.ticks_per_sample)
         wall0 = time.perf_counter()
@@ -240,14 +240,14 @@ class SitlApp:
                     self.stats.timeouts += 1
                     self.autopilot_alive = False
                     self.command = 0.0
-                    self._statustext(mavlink.MAV_SEVERITY_CRITICAL, "autopilot silent: zero thrust")
+                    self._statustext(Severity.CRITICAL, "autopilot silent: zero thrust")
                     # Free-running from here: re-anchor the real-time pacing.
                     wall0, sim_t0 = time.perf_counter(), sim.time_s
             else:
                 for msg in self.link.poll():
                     if self._take_answer(msg, t_usec):
                         self.autopilot_alive = True
-                        self._statustext(mavlink.MAV_SEVERITY_NOTICE, "autopilot back: lockstep")
+                        self._statustext(Severity.NOTICE, "autopilot back: lockstep")
                         wall0, sim_t0 = time.perf_counter(), sim.time_s
                         break
             if sim.time_s >= opts.duration_s - 1e-12:

@@ -88,7 +88,7 @@ class HeavePlant:
         drag_n = p.drag_at(time_s) * heave_rate_m_s * abs(heave_rate_m_s)
         return (thrust_n - drag_n - disturbance_n + (-p.net_buoyancy_n)) / p.mass_at(time_s)
 
-    def step(self, thrust_n: float, disturbance_n: float, dt_s: float) -> None:
+    def step(self, dt_s: float, thrust_n: float, disturbance_n: float) -> None:
         """Advance by ``dt_s`` seconds with classical fourth-order Runge-Kutta.
 
         Inlined for speed (the SITL runs it at 1 kHz): m(t) and c(t) are evaluated once at each

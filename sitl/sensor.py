@@ -19,9 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from depthpilot.config import require
-
-STANDARD_GRAVITY_M_S2 = 9.80665
-STANDARD_ATMOSPHERE_PA = 101_325.0
+from depthpilot.wire import STANDARD_ATMOSPHERE_PA, STANDARD_GRAVITY_M_S2
 
 
 class FaultKind(enum.Enum):

@@ -7,6 +7,7 @@ the in-process runner or the SITL process.
 
 from __future__ import annotations
 
+from depthpilot.wire import USEC_PER_S
 from sitl.config import SitlConfig
 from sitl.disturbance import Disturbance
 from sitl.plant import HeavePlant, TrueState
@@ -38,7 +39,7 @@ class VehicleSim:
     @property
     def time_usec(self) -> int:
         """Simulated time (us), as MAVLink carries it."""
-        return self.tick * 1_000_000 // round(self.physics_rate_hz)
+        return self.tick * USEC_PER_S // round(self.physics_rate_hz)
 
     def sample_due(self) -> bool:
         """Whether a sensor sample is due at the current tick."""
@@ -54,9 +55,9 @@ class VehicleSim:
         for _ in range(ticks):
             t = self.tick / self.physics_rate_hz
             d = dist.force_n(t)
-            thrust_n = thruster.step(command, dt)
+            thrust_n = thruster.step(dt, command)
             plant.time_s = t
-            plant.step(thrust_n, d, dt)
+            plant.step(dt, thrust_n, d)
             self.tick += 1
             self.last_disturbance_n = d
         plant.time_s = self.time_s

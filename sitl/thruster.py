@@ -36,7 +36,7 @@ class Thruster:
         self.params = params
         self.thrust_n = 0.0
 
-    def step(self, command: float, dt_s: float) -> float:
+    def step(self, dt_s: float, command: float) -> float:
         """Apply normalized ``command`` (clipped to [-1, 1]; NaN counts as 0) for ``dt_s``."""
         p = self.params
         if not math.isfinite(command):

@@ -13,22 +13,22 @@ from sitl.thruster import Thruster, ThrusterParams
 
 def test_thruster_saturates_and_scales() -> None:
     th = Thruster(ThrusterParams(max_thrust_n=80.0))
-    assert th.step(0.25, 1e-3) == pytest.approx(20.0)
-    assert th.step(3.0, 1e-3) == pytest.approx(80.0)
-    assert th.step(-7.0, 1e-3) == pytest.approx(-80.0)
-    assert th.step(math.nan, 1e-3) == 0.0
+    assert th.step(1e-3, 0.25) == pytest.approx(20.0)
+    assert th.step(1e-3, 3.0) == pytest.approx(80.0)
+    assert th.step(1e-3, -7.0) == pytest.approx(-80.0)
+    assert th.step(1e-3, math.nan) == 0.0
 
 
 def test_thruster_first_order_lag_matches_exponential() -> None:
     th = Thruster(ThrusterParams(max_thrust_n=100.0, time_constant_s=0.2))
     for _ in range(300):
-        th.step(0.5, 1e-3)
+        th.step(1e-3, 0.5)
     assert th.thrust_n == pytest.approx(50.0 * (1 - math.exp(-0.3 / 0.2)), rel=1e-12)
 
 
 def test_thruster_rate_limit() -> None:
     th = Thruster(ThrusterParams(max_thrust_n=100.0, rate_limit_n_s=200.0))
-    forces = [th.step(1.0, 1e-3) for _ in range(600)]
+    forces = [th.step(1e-3, 1.0) for _ in range(600)]
     assert forces[99] == pytest.approx(20.0)  # 200 N/s for 0.1 s
     assert forces[-1] == pytest.approx(100.0)
     assert max(np.diff(forces)) <= 0.2 + 1e-12

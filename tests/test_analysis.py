@@ -17,7 +17,8 @@ from autopilot.trajectory import (
     paper_trajectory,
     transition_time_s,
 )
-from depthpilot.wire import CTRL_FIELDS
+from depthpilot.debug_arrays import CTRL
+from depthpilot.kinds import controllers
 from ground import metrics as m
 from ground.analysis import CORE_COLUMNS, analyze_flight, columns, compare, to_csv_rows, to_json
 
@@ -106,7 +107,6 @@ def test_nees_of_consistent_errors_is_near_the_state_count() -> None:
     partial[: n // 2, 1] = np.nan  # samples without covariance are skipped
     assert np.isnan(m.nees(errors, partial)[: n // 2]).all()
     assert lo * 0.9 < m.mean_nees(errors, partial) < hi * 1.1
-    assert m.estimator_rmse(np.array([1.0, 2.0, np.nan]), np.array([1.5, 1.5, 0.0])) == 0.5
 
 
 def _waypoint_starts(traj: DepthTrajectory) -> list[float]:
@@ -158,15 +158,18 @@ def _streams(*, truth: bool) -> dict[str, dict[str, np.ndarray]]:
     z_true = ref + wobble
     rate_true = np.array([r.rate_m_s for r in refs]) + 0.015 * np.pi * np.cos(np.pi * t)
     accel_true = np.zeros_like(t)
-    ctrl = {name: np.full(t.size, np.nan) for name in CTRL_FIELDS}
+    ctrl = {name: np.full(t.size, np.nan) for name in CTRL.fields}
+    asmc = next(k for k in controllers() if k.name == "asmc")
+    slot = {i.name: f"internal_{n}" for n, i in enumerate(asmc.internals)}
     ctrl.update({
         "time_usec": usec, "depth_ref_m": ref, "depth_est_m": z_true + 0.04,
         "rate_est_m_s": rate_true - 0.02, "accel_est_m_s2": accel_true + 0.1,
         "var_depth_m2": np.full(t.size, 0.04**2), "var_rate_m2_s2": np.full(t.size, 0.02**2),
         "var_accel_m2_s4": np.full(t.size, 0.1**2),
         "thrust_n": 10.0 + 2.0 * np.sin(2 * np.pi * 0.2 * t) + 0.5 * np.sin(2 * np.pi * 5.0 * t),
-        "k1": np.linspace(1.0, 4.0, t.size), "k2": np.full(t.size, 2.0),
-        "theta1": np.linspace(0.0, -1.0, t.size), "theta2": np.where(t < 20.0, 0.5, 0.25),
+        "controller": np.full(t.size, float(asmc.code)),
+        slot["k1"]: np.linspace(1.0, 4.0, t.size), slot["k2"]: np.full(t.size, 2.0),
+        slot["theta1"]: np.linspace(0.0, -1.0, t.size), slot["theta2"]: np.where(t < 20.0, 0.5, 0.25),
         "mode": np.full(t.size, 3.0), "failsafe": np.where((t >= 30.0) & (t < 32.0), 1.0, 0.0),
         "wall_time_s": 100.0 + t,
     })
@@ -203,14 +206,14 @@ def test_analyze_flight_against_ground_truth() -> None:
     assert report.thrust_peak_n == pytest.approx(12.5, abs=0.05)
     assert report.thrust_mean_abs_n == pytest.approx(10.0, abs=0.01)
     assert report.thrust_impulse_n_s == pytest.approx(400.0, abs=1.0)
-    assert report.gains["k1"].max == 4.0 and report.gains["theta2"].final == 0.25
+    assert report.internals["asmc"]["k1"].max == 4.0 and report.internals["asmc"]["theta2"].final == 0.25
     assert report.failsafe_time_s == pytest.approx(2.0, abs=0.03)
     assert [(e.seq, e.sim_time_s, e.wall_time_s) for e in report.mission] == [
         (1, pytest.approx(0.5), 100.5), (2, pytest.approx(20.5), 120.5)]
     row = report.rows()
     assert row["rate_HEARTBEAT_hz"] == 1.0 and row["frames_lost"] == 3 and row["frames_total"] == 2041
     assert row["settle_worst_s"] == 0.0 and row["unsettled_changes"] == 0
-    assert row["mission_seq"] == "1;2" and row["k1_final"] == 4.0
+    assert row["mission_seq"] == "1;2" and row["asmc_k1_final"] == 4.0 and row["controllers"] == "asmc"
 
 
 def test_analyze_flight_falls_back_to_the_estimate() -> None:

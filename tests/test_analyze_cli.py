@@ -15,11 +15,12 @@ import numpy as np
 import pytest
 
 from autopilot.supervisor import Mission
-from depthpilot.link import mavlink
-from depthpilot.wire import CTRL_ARRAY_ID, CTRL_ARRAY_NAME, CTRL_FIELDS, SIM_TRUTH_ARRAY_ID, SIM_TRUTH_NAME
-from ground.inprocess import RunRecord, run_inprocess
+from depthpilot.debug_arrays import CTRL, INTERNAL_SLOTS, SIM_TRUTH
+from depthpilot.dialect import mavlink
+from depthpilot.kinds import controllers
 from ground.metrics import rmse, total_variation_per_s
-from ground.paper import SCENARIOS, load_preset, scenario_configs
+from lab.inprocess import RunRecord, run_inprocess
+from lab.paper import SCENARIOS, load_preset, scenario_configs
 
 
 class _Sink:
@@ -35,19 +36,20 @@ def _write_tlog(record: RunRecord, path: Path) -> None:
     sink = _Sink()
     mav = mavlink.MAVLink(sink, srcSystem=1, srcComponent=1)
     nan = float("nan")
+    kind = next(k for k in controllers() if k.name == record.controller)
+    names = [i.name for i in kind.internals]
     with path.open("wb") as fh:
         for i, t in enumerate(record.time_s):
             t_usec = round(t * 1e6)
-            ctrl = [record.thrust_n[i], record.s[i], record.s_dot[i], record.gain_1[i], record.gain_2[i],
-                    record.theta_1[i], record.theta_2[i], record.depth_est_m[i], record.rate_est_m_s[i],
+            internals = [record.internals[n][i] for n in names] + [nan] * (INTERNAL_SLOTS - len(names))
+            ctrl = [record.thrust_n[i], record.thrust_n[i], record.depth_est_m[i], record.rate_est_m_s[i],
                     record.accel_est_m_s2[i], record.depth_ref_m[i], record.rate_ref_m_s[i],
-                    record.accel_ref_m_s2[i], 2.0, 0.0, nan, nan, nan]
-            assert len(ctrl) == len(CTRL_FIELDS)
-            mav.send(mav.debug_float_array_encode(t_usec, CTRL_ARRAY_NAME, CTRL_ARRAY_ID, ctrl + [0.0] * 40))
+                    record.accel_ref_m_s2[i], 2.0, 0.0, nan, nan, nan, float(kind.code), 0.0, *internals]
+            mav.send(mav.debug_float_array_encode(t_usec, CTRL.wire_name, CTRL.array_id, CTRL.encode_row(ctrl)))
             truth = [record.depth_true_m[i], record.rate_true_m_s[i], record.accel_true_m_s2[i],
                      record.thrust_n[i], record.disturbance_n[i]]
-            mav.send(mav.debug_float_array_encode(t_usec, SIM_TRUTH_NAME, SIM_TRUTH_ARRAY_ID,
-                                                  truth + [0.0] * 53))
+            mav.send(mav.debug_float_array_encode(t_usec, SIM_TRUTH.wire_name, SIM_TRUTH.array_id,
+                                                  SIM_TRUTH.encode_row(truth)))
             for frame in sink.frames:
                 fh.write(struct.pack(">Q", 1_700_000_000_000_000 + t_usec) + frame)
             sink.frames.clear()
@@ -83,7 +85,8 @@ def test_generated_log_matches_in_process_values(flight: tuple[Path, RunRecord])
                                                          rel=1e-4)
     est = rmse(record.depth_est_m - record.depth_true_m)
     assert report["est_depth_rmse_m"] == pytest.approx(est, rel=1e-3)
-    assert report["k1_max"] == pytest.approx(float(record.gain_1.max()), rel=1e-6)
+    assert report["asmc_k1_max"] == pytest.approx(float(np.nanmax(record.internals["k1"])), rel=1e-6)
+    assert report["controllers"] == "asmc"
     assert report["frames_total"] == 2 * record.time_s.size and report["frames_lost"] == 0
 
 

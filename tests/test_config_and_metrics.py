@@ -9,10 +9,10 @@ import pytest
 
 from autopilot.config import AutopilotConfig, autopilot_config_from_toml
 from autopilot.control.asmc import AdaptationMode
-from autopilot.control.base import ControllerKind
+from autopilot.registry import ControllerKind
 from depthpilot.config import ConfigError, replace_path
 from ground.metrics import rmse, rmse_after, time_to_converge_s, total_variation_per_s
-from ground.paper import load_preset
+from lab.paper import load_preset
 from sitl.config import sitl_config_from_toml
 from sitl.sensor import FaultKind
 
@@ -23,7 +23,7 @@ def test_toml_tables_build_typed_configs() -> None:
         "sitl": {"sensor": {"faults": [{"kind": "stuck", "start_s": 1.0, "stop_s": 2.0}]}},
     }
     ap = autopilot_config_from_toml(doc)
-    assert ap.controller is ControllerKind.SMC
+    assert ap.controller is ControllerKind("smc")
     assert ap.asmc.adaptation is AdaptationMode.ROBUST and ap.asmc.mu_1 == 2.0
     sitl = sitl_config_from_toml(doc)
     assert sitl.sensor.faults[0].kind is FaultKind.STUCK

@@ -16,8 +16,9 @@ from autopilot.control.smc import SlidingModeController, SmcParams
 from autopilot.supervisor import Mission
 from autopilot.trajectory import paper_reference
 from autopilot.types import Reference, StateEstimate
-from ground.inprocess import run_inprocess
-from ground.paper import SCENARIOS, load_preset, scenario_configs
+from depthpilot.config import evolve
+from lab.inprocess import run_inprocess
+from lab.paper import SCENARIOS, load_preset, scenario_configs
 from sitl.disturbance import DisturbanceParams
 
 M, ZD_DDOT_0 = 55.0, 0.5 * (0.1 * math.pi) ** 2
@@ -30,7 +31,7 @@ def test_sat_is_eq_7() -> None:
 @pytest.mark.parametrize(("z0_m", "expected_n"), [(1.0, -10.29), (-1.0, 15.71)])
 def test_smc_thrust_at_t0_closed_form(z0_m: float, expected_n: float) -> None:
     ctrl = SlidingModeController(SmcParams(), ModelParams())
-    out = ctrl.update(StateEstimate(z0_m, 0.0, 0.0), paper_reference(0.0), 0.01)
+    out = ctrl.update(0.01, StateEstimate(z0_m, 0.0, 0.0), paper_reference(0.0))
     closed_form = M * ZD_DDOT_0 - 13.0 * sat(0.6 * z0_m / 0.01)
     assert out.thrust_n == pytest.approx(closed_form, abs=1e-9)
     assert out.thrust_n == pytest.approx(expected_n, abs=0.1)
@@ -48,11 +49,11 @@ def test_smc_thrust_at_t0_through_the_sensor_path(name: str, expected_n: float) 
 def test_asmc_thrust_at_t0_closed_form() -> None:
     params = AsmcParams(mu_1=3.7, mu_2=0.4, theta_1_initial=0.5, theta_2_initial=0.2)
     ctrl = AdaptiveSlidingModeController(params, ModelParams())
-    out = ctrl.update(StateEstimate(-1.0, 0.0, 0.0), paper_reference(0.0), 0.01)
+    out = ctrl.update(0.01, StateEstimate(-1.0, 0.0, 0.0), paper_reference(0.0))
     k1, k2 = 0.5 + 0.1 + 3.7, 0.2 + 0.1 + 0.4
     # s = lambda z~ = -0.6; s' = -z_d''(0) (estimated z'' = 0 before any thrust).
     assert out.thrust_n == pytest.approx(M * ZD_DDOT_0 - k1 * (-0.6) - k2 * (-ZD_DDOT_0), abs=1e-9)
-    assert (out.gain_1, out.gain_2) == pytest.approx((k1, k2))
+    assert out.internals[2:4] == pytest.approx((k1, k2))  # k1, k2 (the registry's internals order)
 
 
 def test_asmc_error_dynamics_match_eq_20() -> None:
@@ -60,11 +61,11 @@ def test_asmc_error_dynamics_match_eq_20() -> None:
     ctrl = AdaptiveSlidingModeController(AsmcParams(adaptation_rate=0.0), ModelParams(drag_kg_m=0.0))
     est = StateEstimate(0.3, -0.05, 0.02)
     ref = Reference(0.1, 0.07, 0.01)
-    out = ctrl.update(est, ref, 0.01)
+    out = ctrl.update(0.01, est, ref)
     z_t, w_t, a_t = 0.2, -0.12, 0.01
     s, s_dot = w_t + 0.6 * z_t, a_t + 0.6 * w_t
     k1, k2 = 0.1 + 3.7, 0.1
-    assert out.s == pytest.approx(s) and out.s_dot == pytest.approx(s_dot)
+    assert out.internals[0] == pytest.approx(s) and out.internals[1] == pytest.approx(s_dot)
     assert out.thrust_n - M * ref.accel_m_s2 == pytest.approx(-M * 0.6 * w_t - k1 * s - k2 * s_dot)
 
 
@@ -75,9 +76,9 @@ def _noisy_asmc_run(mode: AdaptationMode, duration_s: float) -> np.ndarray:
     sitl = dataclasses.replace(
         sitl, plant=dataclasses.replace(sitl.plant, physics_rate_hz=100.0),
         disturbance=DisturbanceParams(start_s=0.0, stop_s=math.inf))
-    ap = dataclasses.replace(ap, asmc=dataclasses.replace(ap.asmc, adaptation=mode))
+    ap = evolve(ap, asmc=dataclasses.replace(ap.asmc, adaptation=mode))
     record = run_inprocess(sitl, ap, Mission.paper(duration_s), duration_s)
-    return np.vstack([record.theta_1, record.theta_2])
+    return np.vstack([record.internals["theta1"], record.internals["theta2"]])
 
 
 def test_paper_adaptation_is_monotone_and_drifts_under_noise() -> None:
@@ -100,10 +101,10 @@ def test_robust_adaptation_stays_bounded_under_noise() -> None:
 def test_asmc_does_not_adapt_while_saturated() -> None:
     model = ModelParams(thrust_limit_n=5.0)
     ctrl = AdaptiveSlidingModeController(AsmcParams(), model)
-    out = ctrl.update(StateEstimate(-3.0, 0.0, 0.5), Reference(0.0, 0.0, 0.0), 0.01)
+    out = ctrl.update(0.01, StateEstimate(-3.0, 0.0, 0.5), Reference(0.0, 0.0, 0.0))
     assert out.saturated and out.thrust_n == 5.0 and out.thrust_demand_n > 5.0
     assert (ctrl.theta_1, ctrl.theta_2) == (0.0, 0.0)
-    out = ctrl.update(StateEstimate(-0.01, 0.0, 0.5), Reference(0.0, 0.0, 0.0), 0.01)
+    out = ctrl.update(0.01, StateEstimate(-0.01, 0.0, 0.5), Reference(0.0, 0.0, 0.0))
     assert not out.saturated and ctrl.theta_1 > 0.0
 
 
@@ -111,14 +112,14 @@ def test_pid_anti_windup_and_integral_action() -> None:
     model = ModelParams(thrust_limit_n=10.0)
     ctrl = PidCascadeController(PidParams(), model)
     for _ in range(500):  # 5 s far from the setpoint: saturated the whole time
-        out = ctrl.update(StateEstimate(0.0, 0.0, 0.0), Reference(5.0, 0.0, 0.0), 0.01)
+        out = ctrl.update(0.01, StateEstimate(0.0, 0.0, 0.0), Reference(5.0, 0.0, 0.0))
         assert out.saturated and out.thrust_n == 10.0
     assert ctrl.integrator_n == 0.0
     # At the setpoint against a constant 4 N push-up, the integrator settles on +4 N.
     ctrl = PidCascadeController(PidParams(), ModelParams())
     z, w = 1.0, 0.0
     for _ in range(6000):
-        out = ctrl.update(StateEstimate(z, w, 0.0), Reference(1.0, 0.0, 0.0), 0.01)
+        out = ctrl.update(0.01, StateEstimate(z, w, 0.0), Reference(1.0, 0.0, 0.0))
         w += 0.01 * (out.thrust_n - 4.0) / M
         z += 0.01 * w
     assert ctrl.integrator_n == pytest.approx(4.0, abs=0.01)
@@ -127,10 +128,8 @@ def test_pid_anti_windup_and_integral_action() -> None:
 
 def test_all_controllers_saturate_at_the_model_limit() -> None:
     cfg = AutopilotConfig(model=ModelParams(thrust_limit_n=7.0))
-    from autopilot.config import make_controller
-    from autopilot.control.base import ControllerKind
+    from autopilot.registry import ControllerKind, make_controller
 
     for kind in ControllerKind:
-        out = make_controller(cfg, kind).update(StateEstimate(-20.0, 0.0, 0.0),
-                                                Reference(0.0, 0.0, 0.0), 0.01)
+        out = make_controller(kind, cfg).update(0.01, StateEstimate(-20.0, 0.0, 0.0), Reference(0.0, 0.0, 0.0))
         assert out.thrust_n == 7.0 and out.saturated, kind

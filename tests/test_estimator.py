@@ -9,7 +9,6 @@ import pytest
 from scipy.stats import chi2
 
 from autopilot.estimator import (
-    EstimatorKind,
     EstimatorParams,
     FiniteDifferenceEstimator,
     KalmanDepthEstimator,
@@ -103,7 +102,7 @@ def test_no_sample_predicts_only() -> None:
 
 
 def test_finite_difference_estimator_is_exact_on_a_parabola() -> None:
-    params = EstimatorParams(kind=EstimatorKind.NONE)
+    params = EstimatorParams()
     fd = FiniteDifferenceEstimator(params)
     dt = 0.01
     est = None

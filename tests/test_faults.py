@@ -13,9 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ground.collect import MavCollector
-from ground.stack import Stack, StackConfig, free_tcp_port, free_udp_port
+from depthpilot.debug_arrays import CTRL, SIM_TRUTH
 from ground.tlog_reader import read_tlog
+from lab.collect import MavCollector
+from lab.stack import Stack, StackConfig, free_tcp_port, free_udp_port
 
 FLY = ("--preset", "paper", "--arm", "--mode", "auto", "--mission", "paper", "--controller", "asmc",
        "--estimator", "kalman", "--telemetry-hz", "100")
@@ -43,12 +44,13 @@ def _fly_with_faults(col: MavCollector, port: int, faults_toml: str, tmp_path: P
         stack.wait_sitl(30)
         while col.pump(0.3):
             pass
-    ctrl = {m.time_usec: m.data for m in col.of_type("DEBUG_FLOAT_ARRAY") if m.name == "ctrl"}
-    truth = {m.time_usec: m.data for m in col.of_type("DEBUG_FLOAT_ARRAY") if m.name == "sim_truth"}
+    ctrl = {m.time_usec: CTRL.decode(m.data) for m in col.of_type("DEBUG_FLOAT_ARRAY") if m.name == CTRL.name}
+    truth = {m.time_usec: SIM_TRUTH.decode(m.data) for m in col.of_type("DEBUG_FLOAT_ARRAY")
+             if m.name == SIM_TRUTH.name}
     times = np.array(sorted(set(ctrl) & set(truth)))
-    est = np.array([ctrl[t][7] for t in times])
-    true = np.array([truth[t][0] for t in times])
-    failsafe = np.array([ctrl[t][14] for t in times])
+    est = np.array([ctrl[t]["depth_est_m"] for t in times])
+    true = np.array([truth[t]["depth_m"] for t in times])
+    failsafe = np.array([ctrl[t]["failsafe"] for t in times])
     return times / 1e6, est, true, failsafe
 
 
@@ -131,7 +133,7 @@ def test_router_restart_logging_continues_and_the_gap_is_measured(tmp_path: Path
     import threading
 
     from depthpilot.zenoh_link import ground_options
-    from ground.commands import record_tlog
+    from ground.recorder import RecordResult, record_tlog
     from ground.vehicle import discover
 
     port = free_tcp_port()
@@ -145,7 +147,7 @@ def test_router_restart_logging_continues_and_the_gap_is_measured(tmp_path: Path
     first = router()
     second = None
     path = tmp_path / "router.tlog"
-    result: dict = {}
+    result: list[RecordResult] = []
     stop = threading.Event()
     cfg = StackConfig(zenoh_connect=f"tcp/127.0.0.1:{port}", sitl_args=("--preset", "paper", "--speed", "1"),
                       autopilot_args=("--preset", "paper"))
@@ -156,8 +158,8 @@ def test_router_restart_logging_continues_and_the_gap_is_measured(tmp_path: Path
             deadline = time.monotonic() + 30
             while discover(options, timeout_s=1.0) != [1]:
                 assert time.monotonic() < deadline
-            logger = threading.Thread(target=lambda: result.update(record_tlog(
-                options, path, sysid=1, duration_s=120, live=False, stop=stop.is_set)))
+            logger = threading.Thread(target=lambda: result.append(record_tlog(
+                options, path, sysid=1, duration_s=120, stop=stop.is_set)))
             logger.start()
             assert _grows(path, 20_000, 20)
             first.terminate()
@@ -178,7 +180,7 @@ def test_router_restart_logging_continues_and_the_gap_is_measured(tmp_path: Path
                                    if len(s.get("wall_time_s", ()))]))
     around = wall[(wall > killed - 1.0) & (wall < killed + 5.0)]
     gap_s = float(np.max(np.diff(around)))
-    assert result["lost"] == data.lost_frames  # what the live line reported is what the file shows
+    assert result[0].lost == data.lost_frames  # what the live line reported is what the file shows
     # The logger reports the longest silence it saw; it covers the router outage measured here.
-    assert gap_s - 0.05 <= result["longest_silence_s"] < 5.0
+    assert gap_s - 0.05 <= result[0].longest_silence_s < 5.0
     assert gap_s < 5.0 and data.lost_frames < 500  # measured here: gap 0.17 s, 0 frames lost

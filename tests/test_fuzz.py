@@ -1,9 +1,10 @@
 """Fuzzing the autopilot's inbound frames, mission and parameter handlers (hypothesis, in process).
 
-The harness (ground/fuzz.py) is a socket-free AutopilotApp fed through the links' datagram parser.
-Every test checks: no exception escapes, invalid input leaves mission items, mission and parameters
-(values, change count, persisted file) unchanged, and the controller still steps with finite thrust
-within its limit. max_examples sum to 11,500 generated cases; the long run is ``python -m ground.fuzz``
+The harness (lab/fuzz.py) is an AutopilotApp on in-memory links (the real endpoint class, the
+app's own run_once dispatch). Every test checks: no exception escapes, invalid input leaves
+mission items, mission and parameters (values, change count, persisted file) unchanged, and a
+good HIL_SENSOR still gets a lockstep answer with finite thrust within the thrust limit.
+max_examples sum to 11,500 generated cases; the long run is ``python -m lab.fuzz``
 (docs/fuzzing.md). The bugs it found are fixed; their regressions are at the end.
 """
 
@@ -17,10 +18,10 @@ from pathlib import Path
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from autopilot.mission_items import MissionItem, home_item, speed_item, surface_item, waypoint_item
 from autopilot.params import PARAMS
-from depthpilot.link import mavlink
-from ground.fuzz import (
+from depthpilot.dialect import mavlink
+from depthpilot.missions import MissionItem, home_item, speed_item, surface_item, waypoint_item
+from lab.fuzz import (
     COMPID,
     F32_MAX,
     INT_RANGES,

@@ -6,18 +6,20 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from depthpilot.link import mavlink
+from depthpilot.debug_arrays import CTRL
+from depthpilot.dialect import mavlink
+from depthpilot.frames import SequenceCounter, frame_header
 from depthpilot.zenoh_link import ground_options
-from ground.commands import frame_msgid, record_tlog
 from ground.logread import read_flight
-from ground.stack import Stack, StackConfig, free_tcp_port
-from ground.tlog import SequenceCounter
+from ground.recorder import RecordResult, record_tlog
 from ground.vehicle import GroundError, VehicleClient, discover
+from lab.stack import Stack, StackConfig, free_tcp_port
 
 PAPER = ("--preset", "paper")
 
@@ -28,7 +30,7 @@ def ground(port: int, *args: str, timeout: float = 60) -> subprocess.CompletedPr
 
 
 @pytest.fixture
-def live_stack() -> tuple[Stack, int]:
+def live_stack() -> Iterator[tuple[Stack, int]]:
     port = free_tcp_port()
     cfg = StackConfig(zenoh_port=port, sitl_args=(*PAPER, "--speed", "1"), autopilot_args=PAPER)
     stack = Stack(cfg)
@@ -89,14 +91,17 @@ def test_sixty_second_log_has_no_gaps_and_mavlogdump_reads_it(tmp_path: Path) ->
                                                   "--noise", "0.02"),
                       autopilot_args=(*PAPER, "--arm", "--mode", "auto", "--mission", "paper"))
     subscribed, flown = threading.Event(), threading.Event()
-    result: dict = {}
+    result: list[RecordResult] = []
     with Stack(cfg) as stack:
         stack.start_autopilot()
         options = ground_options(connect=[f"tcp/127.0.0.1:{port}"])
         vehicle = VehicleClient(options, 1, discover_timeout_s=10)
-        logger = threading.Thread(target=lambda: result.update(record_tlog(
-            options, path, sysid=1, duration_s=120, live=False, ready=subscribed.set,
-            stop_after=lambda f: flown.is_set() and frame_msgid(f) == mavlink.MAVLINK_MSG_ID_COMMAND_ACK)))
+        def is_ack(frame: bytes) -> bool:
+            header = frame_header(frame)
+            return flown.is_set() and header is not None and header.msgid == mavlink.MAVLINK_MSG_ID_COMMAND_ACK
+
+        logger = threading.Thread(target=lambda: result.append(record_tlog(
+            options, path, sysid=1, duration_s=120, ready=subscribed.set, stop_after=is_ack)))
         logger.start()
         assert subscribed.wait(10)
         # The logger's subscription is declared; a round trip on the vehicle link proves the
@@ -110,7 +115,7 @@ def test_sixty_second_log_has_no_gaps_and_mavlogdump_reads_it(tmp_path: Path) ->
         vehicle.close()
         logger.join(60)
     assert summary["exchanges"] == 6000
-    assert result["lost"] == 0 and result["bad"] == 0
+    assert result[0].lost == 0 and result[0].bad == 0
     flight = read_flight(path)
     assert flight.time_s.size == 3001  # 50 Hz over [0, 60] s, every row
     assert np.allclose(np.diff(flight.time_s), 0.02)
@@ -118,9 +123,9 @@ def test_sixty_second_log_has_no_gaps_and_mavlogdump_reads_it(tmp_path: Path) ->
     data, offset = path.read_bytes(), 0
     while offset < len(data):  # walk the records: 8-byte timestamp, then one MAVLink 2 frame
         frame_len = 12 + data[offset + 9] + (13 if data[offset + 10] & 1 else 0)
-        counter.add(data[offset + 8:offset + 8 + frame_len])
+        assert counter.add_frame(data[offset + 8:offset + 8 + frame_len])
         offset += 8 + frame_len
-    assert offset == len(data) and counter.frames == result["frames"] and counter.lost == 0
+    assert offset == len(data) and counter.frames == result[0].frames and counter.lost == 0
     dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types",
                            "LOCAL_POSITION_NED", str(path)], capture_output=True, text=True, timeout=120,
                           check=False)
@@ -182,8 +187,9 @@ def test_param_set_applies_persists_across_restart_and_range_is_enforced(tmp_pat
                 pass
             assert _cli_ok(port, "param", "set", "SMC_K", "17.5").split() == ["SMC_K", "17.5"]
             # Live: the flying controller's gain in the 'ctrl' telemetry changes.
-            applied = vehicle.wait_for(lambda m: m.get_type() == "DEBUG_FLOAT_ARRAY" and m.name == "ctrl"
-                                       and m.data[3] == 17.5, 5)
+            # The SMC's internals are s, s_dot, k (docs/protocol.md): k is internal_2.
+            applied = vehicle.wait_for(lambda m: m.get_type() == "DEBUG_FLOAT_ARRAY" and m.name == CTRL.name
+                                       and CTRL.decode(m.data)["internal_2"] == 17.5, 5)
             assert applied is not None
         finally:
             vehicle.close()

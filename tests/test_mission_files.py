@@ -9,17 +9,18 @@ from pathlib import Path
 import pytest
 from pymavlink import mavwp
 
-from autopilot.mission_items import (
+from autopilot.supervisor import Mission
+from autopilot.trajectory import Waypoint
+from depthpilot.dialect import mavlink
+from depthpilot.missions import (
     MissionItem,
     MissionResult,
+    decode_items,
     home_item,
-    items_to_mission,
     speed_item,
     surface_item,
     waypoint_item,
 )
-from autopilot.trajectory import Waypoint
-from depthpilot.link import mavlink
 from ground.mission_files import (
     MissionFileError,
     describe,
@@ -47,7 +48,7 @@ def test_qgc_wpl_file_as_mavproxy_writes_it(tmp_path: Path) -> None:
     assert [(i.seq, i.frame, i.command) for i in items] == [
         (0, 0, 16), (1, 2, 178), (2, 3, 16), (3, 3, 21)]
     assert items[0].x == 473977420 and items[0].y == 85455940
-    mission = items_to_mission(items, 50.0)
+    mission = Mission.from_legs(decode_items(items, 50.0))
     rate = items[1].param2  # float32(0.3)
     assert rate == pytest.approx(0.3)
     assert mission.waypoints == (Waypoint(depth_m=5.0, hold_s=10.0, rate_m_s=rate),
@@ -121,7 +122,7 @@ def test_docs_toml_example_parses() -> None:
     assert [i.command for i in items] == [16, 178, 16, 19, 21]
     assert all(i.frame == mavlink.MAV_FRAME_LOCAL_NED for i in items[2:])
     assert items[0] == home_item()
-    mission = items_to_mission(items, 10.0)
+    mission = Mission.from_legs(decode_items(items, 10.0))
     rate = items[1].param2
     assert rate == pytest.approx(0.3)
     assert mission.waypoints == (Waypoint(depth_m=2.0, hold_s=10.0, rate_m_s=rate),

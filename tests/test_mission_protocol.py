@@ -9,25 +9,31 @@ from typing import Any
 
 import pytest
 
-from autopilot.mission_items import (
+from autopilot.mission_protocol import MissionServer
+from autopilot.supervisor import Mission
+from autopilot.trajectory import Waypoint
+from depthpilot.dialect import mavlink
+from depthpilot.missions import (
     MissionItem,
     MissionItemError,
+    MissionLeg,
     MissionResult,
+    decode_items,
     home_item,
-    items_to_mission,
-    mission_to_items,
+    items_from_legs,
     speed_item,
     surface_item,
     waypoint_item,
 )
-from autopilot.mission_protocol import MissionServer
-from autopilot.supervisor import Mission
-from autopilot.trajectory import Waypoint
-from depthpilot.link import mavlink
 from ground import mission_client
 from ground.mission_client import MissionClientError, Target
 
 VEHICLE = (1, 1)
+
+
+def items_to_mission(items: Sequence[MissionItem], limit_m: float, *, from_seq: int = 1) -> Mission:
+    """What the autopilot installs for ``items`` (decoded by the contract, flown as waypoints)."""
+    return Mission.from_legs(decode_items(items, limit_m, from_seq=from_seq))
 GCS = (255, 190)
 LIMIT_M = 50.0
 NAV_WAYPOINT = mavlink.MAV_CMD_NAV_WAYPOINT
@@ -250,20 +256,21 @@ def test_legacy_item_scales_position_by_frame() -> None:
     assert info.value.result is MissionResult.INVALID_PARAM5_X
 
 
-def test_mission_to_items_round_trip() -> None:
-    mission = Mission(waypoints=(Waypoint(depth_m=2.0, hold_s=5.0), Waypoint(depth_m=4.5, rate_m_s=0.25),
-                                 Waypoint(depth_m=1.0, hold_s=2.0, rate_m_s=0.25),
-                                 Waypoint(depth_m=0.0, rate_m_s=0.5)))
-    items = mission_to_items(mission)
+def test_legs_to_items_round_trip() -> None:
+    legs = (MissionLeg(seq=1, depth_m=2.0, hold_s=5.0), MissionLeg(seq=2, depth_m=4.5, rate_m_s=0.25),
+            MissionLeg(seq=3, depth_m=1.0, hold_s=2.0, rate_m_s=0.25),
+            MissionLeg(seq=4, depth_m=0.0, rate_m_s=0.5))
+    items = items_from_legs(legs)
     commands = [i.command for i in items]
     assert commands == [NAV_WAYPOINT, NAV_WAYPOINT, mavlink.MAV_CMD_DO_CHANGE_SPEED, NAV_WAYPOINT,
                         NAV_WAYPOINT, mavlink.MAV_CMD_DO_CHANGE_SPEED, NAV_WAYPOINT]
     assert [i.seq for i in items] == list(range(7))
-    assert items_to_mission(items, LIMIT_M) == mission
-    with pytest.raises(ValueError, match="start depth"):
-        mission_to_items(Mission.paper(20.0))
+    decoded = decode_items(items, LIMIT_M)
+    assert [(leg.depth_m, leg.hold_s, leg.rate_m_s) for leg in decoded] == [
+        (leg.depth_m, leg.hold_s, leg.rate_m_s) for leg in legs]
+    assert [leg.seq for leg in decoded] == [1, 3, 4, 6]  # renumbered around the speed items
     with pytest.raises(ValueError, match="default rate"):
-        mission_to_items(Mission(waypoints=(Waypoint(depth_m=1.0, rate_m_s=0.2), Waypoint(depth_m=2.0))))
+        items_from_legs((MissionLeg(seq=1, depth_m=1.0, rate_m_s=0.2), MissionLeg(seq=2, depth_m=2.0)))
 
 
 # -- server and client over a faulty link ----------------------------------------------------------

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from ground.paper import METRICS_COLUMNS, load_preset, run_paper
+from lab.paper import METRICS_COLUMNS, load_preset, run_paper
 
 
 @pytest.fixture(scope="module")

@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 
 from autopilot.supervisor import Mission
-from ground.inprocess import run_inprocess
-from ground.paper import SCENARIOS, load_preset, scenario_configs, scenario_metrics
-from ground.paper_stack import fly_scenario
+from lab.inprocess import run_inprocess
+from lab.paper import SCENARIOS, load_preset, scenario_configs, scenario_metrics
+from lab.paper_stack import fly_scenario
 
 
 @pytest.mark.parametrize("name", ["fig10"])

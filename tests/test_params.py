@@ -29,7 +29,7 @@ from autopilot.params import (
     resolve_path,
 )
 from autopilot.telemetry import TelemetryRates
-from depthpilot.link import mavlink
+from depthpilot.dialect import mavlink
 from depthpilot.presets import PRESETS, preset_document
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
@@ -77,7 +77,7 @@ def test_enum_choices_cover_the_enum_exactly() -> None:
 
 def test_explicit_enum_codes() -> None:
     store = make_store()
-    assert dict(store.spec("CTRL_TYPE").choices) == {0: "smc", 1: "asmc", 2: "pid"}
+    assert dict(store.spec("CTRL_TYPE").choices) == {0: "smc", 1: "asmc", 2: "pid", 3: "sta"}  # registry order
     assert dict(store.spec("ASMC_ADAPT").choices) == {0: "paper", 1: "robust"}
     store.set("CTRL_TYPE", 2)
     assert store.config.controller.value == "pid"
@@ -207,7 +207,7 @@ def test_int_and_bool_rounded() -> None:
     ("SMC_K", -1.0, "outside"),
     ("SMC_PHI", 0.0, "outside"),
     ("TLM_FAST_HZ", 1001.0, "outside"),
-    ("CTRL_TYPE", 3.0, "not one of"),
+    ("CTRL_TYPE", 4.0, "not one of"),
     ("PID_DRAG_FF", 2.0, "outside"),
     ("EST_GATE", 1.0, "refused by the config"),  # 0 or >= 2
     ("NO_SUCH_PARAM", 1.0, "unknown"),

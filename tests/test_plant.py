@@ -16,7 +16,7 @@ def test_constant_force_without_drag_is_a_parabola() -> None:
     plant = HeavePlant(params, depth_m=2.0, heave_rate_m_s=0.1)
     u, dt = 11.0, 1e-3
     for _ in range(5000):
-        plant.step(u, 0.0, dt)
+        plant.step(dt, u, 0.0)
     t = 5.0
     expected = 2.0 + 0.1 * t + 0.5 * (u / 55.0) * t * t
     assert plant.time_s == pytest.approx(t, abs=1e-9)
@@ -28,7 +28,7 @@ def test_constant_force_without_drag_is_a_parabola() -> None:
 def test_terminal_velocity_is_sqrt_u_over_c(still_water: PlantParams, thrust_n: float) -> None:
     plant = HeavePlant(still_water)
     for _ in range(30_000):  # 30 s: about 80 time constants m / (2 c v_t)
-        plant.step(thrust_n, 0.0, 1e-3)
+        plant.step(1e-3, thrust_n, 0.0)
     v_t = math.copysign(math.sqrt(abs(thrust_n) / 250.0), thrust_n)
     assert plant.heave_rate_m_s == pytest.approx(v_t, rel=1e-9)
     assert plant.heave_accel_m_s2 == pytest.approx(0.0, abs=1e-9)
@@ -38,7 +38,7 @@ def test_drag_only_decay_matches_closed_form(still_water: PlantParams) -> None:
     # m w' = -c w|w|  =>  w(t) = w0 / (1 + c w0 t / m) for w0 > 0.
     plant = HeavePlant(still_water, heave_rate_m_s=0.8)
     for _ in range(4000):
-        plant.step(0.0, 0.0, 1e-3)
+        plant.step(1e-3, 0.0, 0.0)
     w0, t = 0.8, 4.0
     assert plant.heave_rate_m_s == pytest.approx(w0 / (1 + 250.0 * w0 * t / 55.0), rel=1e-10)
     assert plant.depth_m == pytest.approx(55.0 / 250.0 * math.log1p(250.0 * w0 * t / 55.0), rel=1e-10)
@@ -62,7 +62,7 @@ def _final_error(dt_s: float, reference: np.ndarray) -> float:
     params = PlantParams()  # time-varying m and c: a non-trivial, non-autonomous ODE
     plant = HeavePlant(params, depth_m=0.0, heave_rate_m_s=0.6)
     for _ in range(round(2.0 / dt_s)):
-        plant.step(20.0, 0.0, dt_s)
+        plant.step(dt_s, 20.0, 0.0)
     return float(np.hypot(plant.depth_m - reference[0], plant.heave_rate_m_s - reference[1]))
 
 

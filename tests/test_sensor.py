@@ -64,10 +64,12 @@ def test_faults_dropout_stuck_spikes() -> None:
     out = [sensor.sample(k / 100.0, 0.001 * k) for k in range(2500)]
     assert all(s is None for s in out[100:200]) and out[99] is not None and out[200] is not None
     stuck = {s.pressure_pa for s in out[300:400] if s is not None}
-    assert len(stuck) == 1 and stuck == {out[299].pressure_pa}
-    assert out[400].pressure_pa != out[299].pressure_pa
+    before, after = out[299], out[400]
+    assert before is not None and after is not None
+    assert len(stuck) == 1 and stuck == {before.pressure_pa}
+    assert after.pressure_pa != before.pressure_pa
     ideal = np.array([sensor.ideal_pressure_pa(0.001 * k) for k in range(500, 2500)])
-    got = np.array([s.pressure_pa for s in out[500:2500]])
+    got = np.array([s.pressure_pa for s in out[500:2500] if s is not None])
     spikes = np.abs(got - ideal) > 1000.0
     assert spikes.mean() == pytest.approx(0.1, abs=0.025)
     assert np.allclose(np.abs(got - ideal)[spikes], 5000.0)

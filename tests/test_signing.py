@@ -11,12 +11,12 @@ from pathlib import Path
 
 import pytest
 
-from depthpilot.link import mavlink
+from depthpilot.dialect import mavlink
 from depthpilot.signing import SigningKeyError, enable_signing, load_key, write_key
-from depthpilot.wire import key_mavlink_in
+from depthpilot.wire import GROUND_COMPID, key_mavlink_in
 from depthpilot.zenoh_link import ZenohGroundEndpoint, ground_options
-from ground.stack import Stack, StackConfig, free_tcp_port
-from ground.vehicle import GROUND_COMPID, VehicleClient
+from ground.vehicle import VehicleClient
+from lab.stack import Stack, StackConfig, free_tcp_port
 
 
 def test_keygen_writes_a_private_32_byte_key(tmp_path: Path) -> None:

@@ -9,17 +9,18 @@ from __future__ import annotations
 import math
 import socket
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
 import pytest
 
 from autopilot.supervisor import Mission
-from depthpilot.wire import CTRL_FIELDS, SIM_TRUTH_NAME
-from ground.collect import MavCollector
-from ground.inprocess import run_inprocess
-from ground.paper import SCENARIOS, load_preset, scenario_configs
-from ground.stack import Stack, StackConfig, free_tcp_port, free_udp_port
+from depthpilot.debug_arrays import CTRL, SIM_TRUTH
+from lab.collect import MavCollector
+from lab.inprocess import run_inprocess
+from lab.paper import SCENARIOS, load_preset, scenario_configs
+from lab.stack import Stack, StackConfig, free_tcp_port, free_udp_port
 
 PAPER_ARGS = ("--preset", "paper")
 FLY_ARGS = ("--arm", "--mode", "auto", "--mission", "paper")
@@ -35,10 +36,10 @@ def collector() -> Iterator[tuple[MavCollector, int]]:
 
 def _arrays(col: MavCollector) -> tuple[np.ndarray, np.ndarray]:
     """(ctrl rows, truth rows) keyed by time_usec, both [time_usec, fields...]."""
-    ctrl = np.array([[m.time_usec, *m.data[:len(CTRL_FIELDS)]] for m in col.of_type("DEBUG_FLOAT_ARRAY")
-                     if m.name == "ctrl"])
-    truth = np.array([[m.time_usec, *m.data[:5]] for m in col.of_type("DEBUG_FLOAT_ARRAY")
-                      if m.name.encode() == SIM_TRUTH_NAME])
+    ctrl = np.array([[m.time_usec, *m.data[:len(CTRL.fields)]] for m in col.of_type("DEBUG_FLOAT_ARRAY")
+                     if m.name == CTRL.name])
+    truth = np.array([[m.time_usec, *m.data[:len(SIM_TRUTH.fields)]] for m in col.of_type("DEBUG_FLOAT_ARRAY")
+                      if m.name == SIM_TRUTH.name])
     return ctrl, truth
 
 
@@ -74,7 +75,7 @@ def test_lockstep_matches_in_process_and_is_deterministic(collector: tuple[MavCo
     # Same code, same inputs, same floats: equal to the last bit of the float32 telemetry (the
     # in-process thrust is recorded after the wire's float32 normalization, hence 1e-5 N there).
     np.testing.assert_allclose(ctrl[:, 1], rec.thrust_n[idx], rtol=0, atol=1e-5)
-    assert np.array_equal(ctrl[:, 8], rec.depth_est_m[idx].astype(np.float32))
+    assert np.array_equal(ctrl[:, 1 + CTRL.index("depth_est_m")], rec.depth_est_m[idx].astype(np.float32))
     t_idx = np.searchsorted(np.round(rec.time_s * 1e6).astype(np.int64), truth[:, 0].astype(np.int64))
     assert np.array_equal(truth[:, 1], rec.depth_true_m[t_idx].astype(np.float32))
     # Second run, same seed: identical telemetry, bit for bit.
@@ -84,7 +85,7 @@ def test_lockstep_matches_in_process_and_is_deterministic(collector: tuple[MavCo
     assert np.array_equal(ctrl, ctrl2, equal_nan=True) and np.array_equal(truth, truth2)
 
 
-def _statustext(col: MavCollector, fragment: str, timeout_s: float, since: int | None = None) -> object | None:
+def _statustext(col: MavCollector, fragment: str, timeout_s: float, since: int | None = None) -> Any | None:
     return col.wait_for(lambda m: m.get_type() == "STATUSTEXT" and fragment in m.text, timeout_s, since=since)
 
 
@@ -109,9 +110,9 @@ def test_killing_sitl_triggers_failsafe_within_1s_and_restart_recovers(
         assert _statustext(col, "simulator restarted", 10, since=restart_index) is not None
         assert _statustext(col, "depth sensor back", 5, since=restart_index) is not None
         resumed = col.wait_for(lambda m: m.get_type() == "DEBUG_FLOAT_ARRAY" and m.name == "ctrl"
-                               and m.time_usec > 200_000 and m.data[14] == 0.0, 10)
+                               and m.time_usec > 200_000 and CTRL.decode(m.data)["failsafe"] == 0.0, 10)
         assert resumed is not None  # stepping again, failsafe cleared, flying (depth hold)
-        assert resumed.data[13] == 1.0
+        assert CTRL.decode(resumed.data)["mode"] == 1.0
 
 
 def test_killing_autopilot_makes_sitl_apply_zero_thrust(collector: tuple[MavCollector, int]) -> None:
@@ -121,9 +122,9 @@ def test_killing_autopilot_makes_sitl_apply_zero_thrust(collector: tuple[MavColl
     with Stack(cfg) as stack:
         stack.start()
 
-        def thrust_row(m: object, pred) -> bool:
-            return (m.get_type() == "DEBUG_FLOAT_ARRAY" and m.name.encode() == SIM_TRUTH_NAME
-                    and pred(m.data[3]))
+        def thrust_row(m: Any, pred: Callable[[float], bool]) -> bool:
+            return (m.get_type() == "DEBUG_FLOAT_ARRAY" and m.name == SIM_TRUTH.name
+                    and pred(SIM_TRUTH.decode(m.data)["thrust_applied_n"]))
 
         assert col.wait_for(lambda m: thrust_row(m, lambda u: abs(u) > 1.0), 10) is not None
         stack.kill_autopilot()
@@ -132,7 +133,7 @@ def test_killing_autopilot_makes_sitl_apply_zero_thrust(collector: tuple[MavColl
         assert zero is not None
         # Zero thrust holds while the autopilot is away, and the simulator keeps running.
         more = [col.wait_for(lambda m: thrust_row(m, lambda u: True), 1.0) for _ in range(10)]
-        assert all(m is not None and m.data[3] == 0.0 for m in more)
+        assert all(m is not None and SIM_TRUTH.decode(m.data)["thrust_applied_n"] == 0.0 for m in more)
         stack.start_autopilot()
         assert _statustext(col, "autopilot back", 10) is not None
 
@@ -160,9 +161,9 @@ def test_random_bytes_on_the_link_change_nothing(collector: tuple[MavCollector, 
             elif kind == 1:
                 payload = b"\xfd" + rng.bytes(int(rng.integers(1, 20)))  # truncated frame
             elif kind == 2:
-                payload = bytearray(valid)
-                payload[-1] ^= 0xFF  # bad CRC
-                payload = bytes(payload)
+                flipped = bytearray(valid)
+                flipped[-1] ^= 0xFF  # bad CRC
+                payload = bytes(flipped)
             else:
                 payload = b"\xfd\x02\x00\x00\x07\x01\x01\xee\xee\xee\x00\x00\x00\x00"  # unknown id
             junk.sendto(payload, ("127.0.0.1", sim_port))

@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from autopilot.config import AutopilotConfig, FailsafeParams, SensorFailsafeAction
-from autopilot.control.base import ControllerKind
+from autopilot.registry import ControllerKind
 from autopilot.supervisor import (
     CommandRefusedError,
     DepthAutopilot,
@@ -17,6 +17,7 @@ from autopilot.supervisor import (
     Refusal,
 )
 from autopilot.trajectory import Waypoint
+from depthpilot.config import evolve
 
 P0, PA_PER_M = 101_325.0, 1025.0 * 9.80665
 
@@ -132,11 +133,11 @@ def test_disarm_is_immediate_zero_thrust() -> None:
 
 
 def test_mission_progress_reached_items_and_completion() -> None:
-    from autopilot.mission_items import home_item, items_to_mission, speed_item, waypoint_item
+    from depthpilot.missions import decode_items, home_item, speed_item, waypoint_item
 
     items = [home_item(), waypoint_item(1, 1.0, 2.0), speed_item(2, 0.2), waypoint_item(3, 2.0, 1.0)]
     ap = DepthAutopilot(AutopilotConfig())
-    ap.set_mission(items_to_mission(items, 100.0))
+    ap.set_mission(Mission.from_legs(decode_items(items, 100.0)))
     ap.step(0.0, _p(0.0))
     ap.arm()
     ap.set_mode(Mode.AUTO)
@@ -153,14 +154,15 @@ def test_mission_progress_reached_items_and_completion() -> None:
 
 
 def test_reconfigure_applies_new_gains_at_the_next_step() -> None:
-    cfg = dataclasses.replace(AutopilotConfig(), controller=ControllerKind.SMC)
+    cfg = dataclasses.replace(AutopilotConfig(), controller=ControllerKind("smc"))
     ap = DepthAutopilot(cfg)
     ap.step(0.0, _p(1.0))
     ap.arm()
-    assert ap.step(0.01, _p(1.0)).output.gain_1 == 13.0
-    ap.reconfigure(dataclasses.replace(cfg, smc=dataclasses.replace(cfg.smc, gain_n=20.0)))
+    first = ap.step(0.01, _p(1.0)).output
+    assert first is not None and first.internals[2] == 13.0  # smc internals: s, s_dot, k
+    ap.reconfigure(evolve(cfg, smc=dataclasses.replace(cfg.smc, gain_n=20.0)))
     out = ap.step(0.02, _p(1.0))
-    assert out.output.gain_1 == 20.0 and out.mode is Mode.DEPTH_HOLD
+    assert out.output is not None and out.output.internals[2] == 20.0 and out.mode is Mode.DEPTH_HOLD
     assert out.estimate is not None and out.estimate.depth_m == pytest.approx(1.0, abs=0.01)
 
 
@@ -179,3 +181,32 @@ def test_stuck_sensor_counts_as_stale_when_enabled() -> None:
     assert back.failsafe is Failsafe.NONE
     off = DepthAutopilot(AutopilotConfig())  # default: off (a noise-free sensor at rest repeats)
     assert all(off.step(0.01 * k, _p(2.0)).failsafe is Failsafe.NONE for k in range(300))
+
+
+def test_surface_failsafe_thrust_respects_the_thrust_limit() -> None:
+    cfg = dataclasses.replace(
+        AutopilotConfig(), model=dataclasses.replace(AutopilotConfig().model, thrust_limit_n=5.0),
+        failsafe=FailsafeParams(sensor_action=SensorFailsafeAction.SURFACE, surface_thrust_n=10.0))
+    ap = DepthAutopilot(cfg)
+    ap.step(0.0, _p(1.0))
+    ap.arm()
+    ap.step(0.01, _p(1.0))
+    steps = [ap.step(0.02 + 0.01 * k, None) for k in range(100)]  # 1 s without samples: sensor failsafe
+    assert steps[-1].failsafe is Failsafe.SENSOR and steps[-1].thrust_n == -5.0
+    assert all(abs(s.thrust_n) <= 5.0 for s in steps)
+
+
+def test_commands_are_validated_once_and_typed() -> None:
+    ap = DepthAutopilot(AutopilotConfig())
+    ap.step(0.0, _p(1.0))
+    ap.arm()
+    ap.set_guided_depth(5)  # an int is a depth too (it used to fail an assert at the next step)
+    step = ap.step(0.01, _p(1.0))
+    assert step.mode is Mode.GUIDED
+    for bad in ("5", None, True, float("nan")):
+        with pytest.raises(CommandRefusedError) as info:
+            ap.set_guided_depth(bad)  # type: ignore[arg-type]
+        assert info.value.reason is Refusal.INVALID
+    with pytest.raises(CommandRefusedError):
+        ap.set_mode("auto")  # type: ignore[arg-type]
+    assert ap.step(0.02, _p(1.0)).mode is Mode.GUIDED  # nothing refused was queued

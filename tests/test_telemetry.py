@@ -5,7 +5,7 @@ from __future__ import annotations
 from autopilot.config import AutopilotConfig
 from autopilot.supervisor import DepthAutopilot
 from autopilot.telemetry import STREAM_IDS, TelemetryRates, TelemetryScheduler
-from depthpilot.link import mavlink
+from depthpilot.dialect import mavlink
 
 P_1M = 101_325.0 + 1025.0 * 9.80665
 

@@ -11,24 +11,23 @@ import numpy as np
 import pytest
 from pymavlink.generator.mavcrc import x25crc
 
-from depthpilot.link import mavlink
-from depthpilot.wire import CTRL_ARRAY_ID, CTRL_ARRAY_NAME, CTRL_FIELDS, SIM_TRUTH_ARRAY_ID, SIM_TRUTH_NAME
-from ground.tlog_reader import _CRC_TABLE, TRUTH_FIELDS, WANTED_TYPES, TlogError, _crc_columns, read_tlog
+from depthpilot.debug_arrays import CTRL, CTRL_V1, SIM_TRUTH
+from depthpilot.dialect import mavlink
+from ground.tlog_reader import _CRC_TABLE, WANTED_TYPES, TlogError, _crc_columns, read_tlog
 
 START_US = 1_760_000_000_000_000
 
 
 def _messages(ap: mavlink.MAVLink, sim: mavlink.MAVLink, k: int) -> list[tuple[mavlink.MAVLink, object]]:
-    ctrl = [math.sin(k + i) * 10 ** (i % 4 - 2) for i in range(len(CTRL_FIELDS))]
+    ctrl = [math.sin(k + i) * 10 ** (i % 4 - 2) for i in range(len(CTRL.fields))]
     if k == 1:
-        ctrl[3] = math.nan
+        ctrl[CTRL.index("internal_2")] = math.nan
     out = [
         (ap, ap.heartbeat_encode(mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_GENERIC, 209, k % 4, 4)),
         (ap, ap.sys_status_encode(0x20000, 0x20000, 0x1000 * k, 5, 12000, -1, -1, 3, k, 0, 0, 0, 0)),
-        (ap, ap.debug_float_array_encode(1000 * k, CTRL_ARRAY_NAME, CTRL_ARRAY_ID,
-                                         ctrl + [0.0] * (58 - len(ctrl)))),
-        (sim, sim.debug_float_array_encode(1000 * k + 7, SIM_TRUTH_NAME, SIM_TRUTH_ARRAY_ID,
-                                           [0.1 * k, -0.2, 0.3, 1e-7 * k, 5.0] + [0.0] * 53)),
+        (ap, ap.debug_float_array_encode(1000 * k, CTRL.wire_name, CTRL.array_id, CTRL.encode_row(ctrl))),
+        (sim, sim.debug_float_array_encode(1000 * k + 7, SIM_TRUTH.wire_name, SIM_TRUTH.array_id,
+                                           SIM_TRUTH.encode_row([0.1 * k, -0.2, 0.3, 1e-7 * k, 5.0]))),
         (ap, ap.debug_float_array_encode(k, b"other", 9, [float(k)] * 58)),
         (ap, ap.local_position_ned_encode(k, 0.0, 0.0, 1.0 / (k + 3), 0.0, 0.0, -0.1 * k)),
         (ap, ap.position_target_local_ned_encode(k, 1, 0x0DDB, 0.0, 0.0, 2.0 / 3 + k, 0.0, 0.0, 0.5, 0.0,
@@ -49,7 +48,7 @@ def _records() -> list[bytes]:
     """Timestamped records of every wanted type, three rounds, MAVLink 2 (payloads truncated)."""
     ap = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     sim = mavlink.MAVLink(None, srcSystem=1, srcComponent=200)
-    records = []
+    records: list[bytes] = []
     for k in range(3):
         for mav, msg in _messages(ap, sim, k):
             frame = msg.pack(mav)  # type: ignore[attr-defined]
@@ -104,7 +103,7 @@ def _assert_matches_pymavlink(data_streams: dict[str, dict[str, np.ndarray]], re
         for name in msgs[0].get_fieldnames():  # type: ignore[attr-defined]
             want = [getattr(m, name) for m in msgs]
             if key in ("ctrl", "sim_truth") and name == "data":
-                fields = CTRL_FIELDS if key == "ctrl" else TRUTH_FIELDS
+                fields = CTRL.fields if key == "ctrl" else SIM_TRUTH.fields
                 for i, f in enumerate(fields):
                     np.testing.assert_array_equal(cols[f].astype(np.float64), [w[i] for w in want], f)
                 continue
@@ -139,12 +138,31 @@ def test_values_equal_pymavlink_for_every_type(tmp_path: Path) -> None:
     assert set(data.streams) == {*WANTED_TYPES, "ctrl", "sim_truth"}
     assert data.streams["STATUSTEXT"]["text"].tolist() == [f"event {k}: depth limit" for k in range(3)]
     assert data.streams["DEBUG_FLOAT_ARRAY"]["name"].tolist() == ["other"] * 3
-    assert np.isnan(data.streams["ctrl"]["k1"][1])
+    assert np.isnan(data.streams["ctrl"]["internal_2"][1])
+
+
+def test_old_ctrl_layout_is_read_into_the_current_fields(tmp_path: Path) -> None:
+    from ground.logread import LEGACY_KIND, named_internals
+
+    ap = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    v1 = {f: float(i + 1) for i, f in enumerate(CTRL_V1.fields)}
+    v3 = {f: 0.5 for f in CTRL.fields}
+    records = [START_US.to_bytes(8, "big") + ap.debug_float_array_encode(
+                   10_000, CTRL_V1.wire_name, CTRL_V1.array_id, CTRL_V1.encode(v1)).pack(ap),
+               (START_US + 1).to_bytes(8, "big") + ap.debug_float_array_encode(
+                   20_000, CTRL.wire_name, CTRL.array_id, CTRL.encode(v3)).pack(ap)]
+    ctrl = read_tlog(_write(tmp_path, records)).streams["ctrl"]
+    assert ctrl["time_usec"].tolist() == [10_000, 20_000]  # file order kept across layouts
+    assert ctrl["thrust_n"].tolist() == [1.0, 0.5] and ctrl["depth_est_m"].tolist() == [8.0, 0.5]
+    assert np.isnan(ctrl["controller"][0]) and np.isnan(ctrl["thrust_demand_n"][0])
+    assert ctrl["internal_2"][0] == v1["k1"] and np.isnan(ctrl["internal_6"][0])
+    named = named_internals(ctrl)
+    assert named[LEGACY_KIND]["theta2"].tolist()[0] == v1["theta2"]
 
 
 def test_mavlink2_truncated_payloads_are_zero_padded(tmp_path: Path) -> None:
     mav = mavlink.MAVLink(None)
-    sizes = {}
+    sizes: dict[str, list[bool]] = {}
     for rec in RECORDS:
         msg = mav.decode(bytearray(rec[8:]))
         sizes.setdefault(msg.get_type(), []).append(rec[9] < type(msg).unpacker.size)

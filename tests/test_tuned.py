@@ -7,15 +7,16 @@ import math
 
 import pytest
 
-from autopilot.config import AutopilotConfig, make_controller
-from autopilot.control.base import ControllerKind, ModelParams
-from autopilot.estimator import EsoParams, EsoSource, EstimatorKind, EstimatorParams, make_estimator
+from autopilot.config import AutopilotConfig
+from autopilot.control.base import ModelParams
+from autopilot.estimator import EsoParams, EsoSource
 from autopilot.governor import GovernorParams, ReferenceGovernor
+from autopilot.registry import ControllerKind, EstimatorConfig, EstimatorKind, make_controller, make_estimator
 from autopilot.trajectory import paper_reference
 from autopilot.types import Reference, StateEstimate
 from depthpilot.config import ConfigError
 from ground.metrics import rmse_after, time_to_converge_s, total_variation_per_s
-from ground.paper import SCENARIOS, load_preset, run_scenario, scenario_metrics
+from lab.paper import SCENARIOS, load_preset, run_scenario, scenario_metrics
 
 DT_S = 0.01
 
@@ -29,7 +30,7 @@ def test_governor_plan_is_flyable_and_merges_with_the_path() -> None:
     for i in range(6001):
         t = i * DT_S
         ref = paper_reference(t)
-        r = gov.update(ref, start, DT_S if i else 0.0)
+        r = gov.update(DT_S if i else 0.0, start, ref)
         if i == 0:
             assert (r.depth_m, r.rate_m_s) == (-1.0, 0.0)  # the plan starts at the vehicle
         assert abs(gov.thrust_n) <= gp.thrust_budget_n  # within budget ...
@@ -43,7 +44,7 @@ def test_governor_plan_is_flyable_and_merges_with_the_path() -> None:
 def test_governor_off_passes_the_reference_and_budget_is_checked() -> None:
     gov = ReferenceGovernor(GovernorParams(), ModelParams())
     ref = Reference(0.3, 0.1, 0.01)
-    assert gov.update(ref, StateEstimate(-1.0, 0.0, 0.0), DT_S) is ref
+    assert gov.update(DT_S, StateEstimate(-1.0, 0.0, 0.0), ref) is ref
     with pytest.raises(ConfigError, match="thrust_budget_n"):
         AutopilotConfig(model=ModelParams(thrust_limit_n=10.0), governor=GovernorParams(enabled=True))
 
@@ -54,7 +55,7 @@ def test_eso_converges_on_a_constant_disturbance(source: EsoSource) -> None:
     model = ModelParams(mass_kg=55.0, drag_kg_m=250.0)
     u_n, d_n, z0_m = 10.0, 2.0, 1.0
     v_m_s = math.sqrt((u_n - d_n) / model.drag_kg_m)
-    params = EstimatorParams(kind=EstimatorKind.ESO, eso=EsoParams(bandwidth_rad_s=2.0, source=source))
+    params = EstimatorConfig(kind=EstimatorKind("eso"), eso=EsoParams(bandwidth_rad_s=2.0, source=source))
     eso = make_estimator(params, model)
     rho_g = params.water_density_kg_m3 * params.gravity_m_s2
     est = StateEstimate(0.0, 0.0, 0.0)
@@ -69,32 +70,47 @@ def test_eso_converges_on_a_constant_disturbance(source: EsoSource) -> None:
     assert est.heave_accel_m_s2 == pytest.approx(0.0, abs=1e-6)
 
 
-def test_eso_needs_the_model() -> None:
-    with pytest.raises(ConfigError, match="nominal model"):
-        make_estimator(EstimatorParams(kind=EstimatorKind.ESO))
+def test_unknown_kinds_raise_naming_the_known_ones() -> None:
+    from autopilot.registry import (
+        RegistryError,
+        controller_choices,
+        controller_spec,
+        estimator_choices,
+        estimator_spec,
+    )
+
+    controllers, estimators = ", ".join(controller_choices()), ", ".join(estimator_choices())
+    assert controllers.startswith("smc, asmc, pid") and estimators == "kalman, none, eso"
+    with pytest.raises(RegistryError, match=f"known: {controllers}$"):
+        controller_spec("lqr")
+    with pytest.raises(RegistryError, match=f"known: {estimators}$"):
+        estimator_spec("ukf")
+    with pytest.raises(ConfigError, match=f"'lqr' is not one of {controllers}$"):
+        from autopilot.config import autopilot_config_from_toml
+
+        autopilot_config_from_toml({"autopilot": {"controller": "lqr"}})
 
 
-@pytest.mark.parametrize("kind", [ControllerKind.SMC, ControllerKind.ASMC])
+@pytest.mark.parametrize("kind", [ControllerKind("smc"), ControllerKind("asmc")])
 def test_layers_default_off_and_lowpass_spares_the_feedforward(kind: ControllerKind) -> None:
     paper = load_preset("paper").autopilot
     assert not paper.governor.enabled
     ref = Reference(0.4, 0.12, -0.03)
     est = StateEstimate(0.43, 0.10, -0.02, 0.5)  # the paper's laws ignore the disturbance estimate
-    out = make_controller(paper, kind).update(est, ref, DT_S)
-    off = make_controller(paper, kind).update(dataclasses.replace(est, disturbance_accel_m_s2=0.0),
-                                              ref, DT_S)
+    out = make_controller(kind, paper).update(DT_S, est, ref)
+    off = make_controller(kind, paper).update(DT_S, dataclasses.replace(est, disturbance_accel_m_s2=0.0), ref)
     assert out.thrust_demand_n == off.thrust_demand_n
     # On the reference (zero error) with compensation, only -kappa m d^ joins the feed-forward.
-    table = "smc" if kind is ControllerKind.SMC else "asmc"
+    table = kind.value
     cfg = dataclasses.replace(paper, **{table: dataclasses.replace(
         getattr(paper, table), disturbance_compensation=0.5, feedback_lowpass_s=0.3)})
-    ctrl = make_controller(cfg, kind)
+    ctrl = make_controller(kind, cfg)
     on_ref = StateEstimate(ref.depth_m, ref.rate_m_s, ref.accel_m_s2, 0.2)
     ff = cfg.model.mass_kg * ref.accel_m_s2 + cfg.model.drag_kg_m * ref.rate_m_s * abs(ref.rate_m_s)
-    first = ctrl.update(on_ref, ref, 0.0).thrust_demand_n
+    first = ctrl.update(0.0, on_ref, ref).thrust_demand_n
     assert first == pytest.approx(ff - 0.5 * cfg.model.mass_kg * 0.2, abs=1e-9)
     # A step in d^ reaches the thrust through the low-pass: 1 - exp(-dt/tau) of it per step.
-    second = ctrl.update(dataclasses.replace(on_ref, disturbance_accel_m_s2=0.4), ref, DT_S).thrust_demand_n
+    second = ctrl.update(DT_S, dataclasses.replace(on_ref, disturbance_accel_m_s2=0.4), ref).thrust_demand_n
     step = -0.5 * cfg.model.mass_kg * 0.2 * (1.0 - math.exp(-DT_S / 0.3))
     assert second - first == pytest.approx(step, abs=1e-9)
 

@@ -28,8 +28,8 @@ import pytest
 import zenoh
 
 from depthpilot.zenoh_link import ground_options
-from ground.stack import Stack, StackConfig, free_tcp_port
 from ground.vehicle import discover
+from lab.stack import Stack, StackConfig, free_tcp_port
 
 CONFIGS = Path(__file__).parent / "zenoh_configs"
 PAPER = ("--preset", "paper")

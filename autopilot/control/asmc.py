@@ -25,11 +25,13 @@ low-passes the feedback part of the thrust (eq. C3).
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from autopilot.control.base import FeedbackLowPass, ModelParams, clip, feedforward_n
+from autopilot.tunable import tunable
 from autopilot.types import ControlOutput, Reference, StateEstimate
 from depthpilot.config import require
+from depthpilot.kinds import Internal
 
 
 class AdaptationMode(enum.Enum):
@@ -45,27 +47,42 @@ class AdaptationMode(enum.Enum):
 class AsmcParams:
     """Paper values: lambda = 0.6, eta = 0.1, f = 0.5, alpha = 0.8. mu_i, theta_i(0): ours."""
 
-    lambda_per_s: float = 0.6
-    eta: float = 0.1
+    lambda_per_s: float = field(default=0.6, metadata=tunable(
+        "LAMBDA", 0.001, 100, "1/s", "ASMC sliding-surface slope lambda; must be < ASMC_ALPHA (eq. 15)"))
+    eta: float = field(default=0.1, metadata=tunable(
+        "ETA", 0.0001, 1000, "N/(m/s)", "ASMC eta of eq. (14), added to both gains"))
     """eta of eq. (14) (N/(m/s) for k1, N/(m/s^2) for k2)."""
-    mu_1: float = 3.7
-    mu_2: float = 0.0
-    theta_1_initial: float = 0.0
-    theta_2_initial: float = 0.0
-    adaptation_rate: float = 0.5
+    mu_1: float = field(default=3.7, metadata=tunable(
+        "MU1", 0, 10000, "N/(m/s)", "ASMC mu_1 of eq. (14), fixed part of k1"))
+    mu_2: float = field(default=0.0, metadata=tunable(
+        "MU2", 0, 1000, "N/(m/s^2)", "ASMC mu_2 of eq. (14), fixed part of k2; keep k2 below the mass"))
+    theta_1_initial: float = field(default=0.0, metadata=tunable(
+        "TH1_0", 0, 10000, "N/(m/s)", "ASMC theta_1(0); must be < ASMC_THMAX"))
+    theta_2_initial: float = field(default=0.0, metadata=tunable(
+        "TH2_0", 0, 10000, "N/(m/s^2)", "ASMC theta_2(0); must be < ASMC_THMAX"))
+    adaptation_rate: float = field(default=0.5, metadata=tunable(
+        "F", 0, 1000, "", "ASMC adaptation rate f of eq. (16)"))
     """f of eq. (16)."""
-    alpha_per_s: float = 0.8
+    alpha_per_s: float = field(default=0.8, metadata=tunable(
+        "ALPHA", 0.001, 100, "1/s", "ASMC alpha of eq. (17); must be > ASMC_LAMBDA (eq. 15)"))
     """alpha of eq. (17); eq. (15) requires lambda < alpha."""
-    adaptation: AdaptationMode = AdaptationMode.PAPER
-    deadzone_m_s2: float = 0.02
+    adaptation: AdaptationMode = field(default=AdaptationMode.PAPER, metadata=tunable(
+        "ADAPT", 0, 1, "",
+        "ASMC adaptive law: eq. (16) as printed, or bounded (dead-zone, leakage, projection)"))
+    deadzone_m_s2: float = field(default=0.02, metadata=tunable(
+        "DZ", 0, 100, "m/s^2", "ASMC robust law: dead-zone on abs(e~)"))
     """ROBUST: |e~| below this (m/s^2) does not adapt."""
-    leakage_per_s: float = 0.01
+    leakage_per_s: float = field(default=0.01, metadata=tunable(
+        "LEAK", 0, 100, "1/s", "ASMC robust law: sigma-modification towards theta(0)"))
     """ROBUST: sigma of the sigma-modification (1/s)."""
-    theta_max: float = 20.0
+    theta_max: float = field(default=20.0, metadata=tunable(
+        "THMAX", 0.0001, 10000, "", "ASMC robust law: projection bound on theta_i; must exceed theta(0)"))
     """ROBUST: projection bound on theta_i."""
-    disturbance_compensation: float = 0.0
+    disturbance_compensation: float = field(default=0.0, metadata=tunable(
+        "DCOMP", 0, 1, "", "ASMC share kappa of the estimated mismatch force compensated (eq. C1); 0 off"))
     """kappa (ours): share of the estimated mismatch force m^ d^ compensated (eq. C1); 0 = off."""
-    feedback_lowpass_s: float = 0.0
+    feedback_lowpass_s: float = field(default=0.0, metadata=tunable(
+        "LPF", 0, 10, "s", "ASMC feedback low-pass time constant tau (eq. C3); 0 off"))
     """tau (s, ours): low-pass on the feedback part of the thrust (eq. C3); 0 = off."""
 
     def __post_init__(self) -> None:
@@ -82,6 +99,17 @@ class AsmcParams:
                 "theta_max must exceed the initial thetas")
         require(0 <= self.disturbance_compensation <= 1, "disturbance_compensation must be in [0, 1]")
         require(0 <= self.feedback_lowpass_s <= 10, "feedback_lowpass_s must be in [0, 10]")
+
+
+INTERNALS = (
+    Internal("s", "m/s", "sliding variable s = z~' + lambda z~, eq. (2)", "surface"),
+    Internal("s_dot", "m/s^2", "its derivative s' = z~'' + lambda z~', eq. (9)", "surface_rate"),
+    Internal("k1", "N/(m/s)", "gain k1 = theta1 + eta + mu1, eq. (14)", "gain"),
+    Internal("k2", "N/(m/s^2)", "gain k2 = theta2 + eta + mu2, eq. (14)", "gain"),
+    Internal("theta1", "N/(m/s)", "adaptive estimate theta1^, eq. (16)", "adaptive"),
+    Internal("theta2", "N/(m/s^2)", "adaptive estimate theta2^, eq. (16)", "adaptive"),
+)
+"""Telemetry internals, in ControlOutput.internals order."""
 
 
 class AdaptiveSlidingModeController:
@@ -106,7 +134,7 @@ class AdaptiveSlidingModeController:
         theta += dt_s * (drive - p.leakage_per_s * (theta - theta_0))
         return min(max(theta, 0.0), p.theta_max)
 
-    def update(self, estimate: StateEstimate, reference: Reference, dt_s: float) -> ControlOutput:
+    def update(self, dt_s: float, estimate: StateEstimate, reference: Reference) -> ControlOutput:
         p, m = self.params, self.model
         lam = p.lambda_per_s
         w = estimate.heave_rate_m_s
@@ -122,7 +150,7 @@ class AdaptiveSlidingModeController:
         if p.disturbance_compensation > 0.0:
             demand -= p.disturbance_compensation * m.mass_kg * estimate.disturbance_accel_m_s2  # (C1)
         if p.feedback_lowpass_s > 0.0:
-            demand = self._lowpass.apply(demand, feedforward_n(m, reference), dt_s)  # (C3)
+            demand = self._lowpass.apply(dt_s, demand, feedforward_n(m, reference))  # (C3)
         thrust = clip(demand, m.thrust_limit_n)
         saturated = thrust != demand
         if not saturated and dt_s > 0.0:
@@ -132,4 +160,4 @@ class AdaptiveSlidingModeController:
             rate = p.adaptation_rate * e_tilde
             self.theta_1 = self._adapt(self.theta_1, p.theta_1_initial, rate * abs(s), dt_s)
             self.theta_2 = self._adapt(self.theta_2, p.theta_2_initial, rate * abs(s_dot), dt_s)
-        return ControlOutput(thrust, demand, saturated, s, s_dot, k1, k2, self.theta_1, self.theta_2)
+        return ControlOutput(thrust, demand, saturated, (s, s_dot, k1, k2, self.theta_1, self.theta_2))

@@ -1,22 +1,17 @@
-"""Controller interface and shared helpers."""
+"""Controller interface and shared helpers.
+
+Every controller is a class ``Controller(params, model)`` with ``update(dt_s, estimate,
+reference) -> ControlOutput`` and ``reset()``; it is listed once, in ``autopilot/registry.py``.
+"""
 
 from __future__ import annotations
 
-import enum
 import math
 from dataclasses import dataclass
 from typing import Protocol
 
 from autopilot.types import ControlOutput, Reference, StateEstimate
 from depthpilot.config import require
-
-
-class ControllerKind(enum.Enum):
-    """Which depth controller runs."""
-
-    SMC = "smc"
-    ASMC = "asmc"
-    PID = "pid"
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -41,7 +36,7 @@ class ModelParams:
 class DepthController(Protocol):
     """One control step: thrust (N, + down) for ``estimate`` against ``reference``."""
 
-    def update(self, estimate: StateEstimate, reference: Reference, dt_s: float) -> ControlOutput:
+    def update(self, dt_s: float, estimate: StateEstimate, reference: Reference) -> ControlOutput:
         ...
 
     def reset(self) -> None:
@@ -80,7 +75,7 @@ class FeedbackLowPass:
     def reset(self) -> None:
         self._feedback_n: float | None = None
 
-    def apply(self, demand_n: float, feedforward: float, dt_s: float) -> float:
+    def apply(self, dt_s: float, demand_n: float, feedforward: float) -> float:
         """The filtered demand (N) for the raw ``demand_n``."""
         if self.tau_s <= 0.0:
             return demand_n

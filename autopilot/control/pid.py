@@ -17,26 +17,35 @@ The derivative acts on the measured rate error through a first-order filter.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from autopilot.control.base import ModelParams, clip
+from autopilot.tunable import tunable
 from autopilot.types import ControlOutput, Reference, StateEstimate
 from depthpilot.config import require
+from depthpilot.kinds import Internal
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
 class PidParams:
     """Cascade gains (SI)."""
 
-    kp_depth_per_s: float = 1.0
-    kp_rate_per_s: float = 3.0
-    ki_rate_per_s2: float = 1.0
-    kd_rate: float = 0.0
-    derivative_cutoff_hz: float = 5.0
-    max_descent_rate_m_s: float = 0.5
-    max_ascent_rate_m_s: float = 0.5
-    integrator_limit_n: float = 50.0
-    drag_feedforward: bool = False
+    kp_depth_per_s: float = field(default=1.0, metadata=tunable(
+        "KP_Z", 0, 100, "1/s", "PID depth P: depth error to rate target"))
+    kp_rate_per_s: float = field(default=3.0, metadata=tunable(
+        "KP_VZ", 0, 100, "1/s", "PID rate P: rate error to acceleration"))
+    ki_rate_per_s2: float = field(default=1.0, metadata=tunable("KI_VZ", 0, 100, "1/s^2", "PID rate I"))
+    kd_rate: float = field(default=0.0, metadata=tunable("KD_VZ", 0, 100, "", "PID rate D"))
+    derivative_cutoff_hz: float = field(default=5.0, metadata=tunable(
+        "D_FLT", 0.01, 500, "Hz", "PID derivative filter cut-off"))
+    max_descent_rate_m_s: float = field(default=0.5, metadata=tunable(
+        "VZ_DN_MAX", 0.01, 10, "m/s", "PID rate target limit, down"))
+    max_ascent_rate_m_s: float = field(default=0.5, metadata=tunable(
+        "VZ_UP_MAX", 0.01, 10, "m/s", "PID rate target limit, up"))
+    integrator_limit_n: float = field(default=50.0, metadata=tunable(
+        "I_MAX", 0, 10000, "N", "PID integrator clamp"))
+    drag_feedforward: bool = field(default=False, metadata=tunable(
+        "DRAG_FF", 0, 1, "", "PID adds the drag feed-forward c^ z' abs(z')"))
 
     def __post_init__(self) -> None:
         require(self.kp_depth_per_s >= 0, "kp_depth_per_s must be >= 0")
@@ -47,6 +56,15 @@ class PidParams:
         require(self.max_descent_rate_m_s > 0 and self.max_ascent_rate_m_s > 0,
                 "rate limits must be > 0")
         require(self.integrator_limit_n >= 0, "integrator_limit_n must be >= 0")
+
+
+INTERNALS = (
+    Internal("depth_error_m", "m", "z - z_d", "error"),
+    Internal("rate_target_m_s", "m/s", "rate target w_t of the depth P loop (clipped)", "target"),
+    Internal("rate_error_m_s", "m/s", "e_w = w_t - z'", "error"),
+    Internal("integrator_n", "N", "rate-loop integrator (in thrust units)", "integrator"),
+)
+"""Telemetry internals, in ControlOutput.internals order."""
 
 
 class PidCascadeController:
@@ -62,7 +80,7 @@ class PidCascadeController:
         self._last_rate_err: float | None = None
         self._deriv = 0.0
 
-    def update(self, estimate: StateEstimate, reference: Reference, dt_s: float) -> ControlOutput:
+    def update(self, dt_s: float, estimate: StateEstimate, reference: Reference) -> ControlOutput:
         p, m = self.params, self.model
         depth_err = reference.depth_m - estimate.depth_m
         rate_target = reference.rate_m_s + p.kp_depth_per_s * depth_err
@@ -83,5 +101,5 @@ class PidCascadeController:
         pushing_further = saturated and (step_n > 0.0) == (demand > 0.0)
         if not pushing_further:
             self.integrator_n = clip(self.integrator_n + step_n, p.integrator_limit_n)
-        return ControlOutput(thrust, demand, saturated, -depth_err, -rate_err,
-                             p.kp_rate_per_s, p.ki_rate_per_s2, self.integrator_n, 0.0)
+        return ControlOutput(thrust, demand, saturated,
+                             (-depth_err, rate_target, rate_err, self.integrator_n))

@@ -12,26 +12,32 @@ law is computed unchanged:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from autopilot.control.base import FeedbackLowPass, ModelParams, clip, feedforward_n, sat
+from autopilot.tunable import tunable
 from autopilot.types import ControlOutput, Reference, StateEstimate
 from depthpilot.config import require
+from depthpilot.kinds import Internal
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
 class SmcParams:
     """Paper values: K = 13 N, phi = 0.01 m/s, lambda = 0.6 1/s."""
 
-    gain_n: float = 13.0
+    gain_n: float = field(default=13.0, metadata=tunable("K", 0, 10000, "N", "SMC switching gain K"))
     """Switching gain K (N)."""
-    boundary_layer_m_s: float = 0.01
+    boundary_layer_m_s: float = field(default=0.01, metadata=tunable(
+        "PHI", 0.0001, 100, "m/s", "SMC boundary-layer thickness phi"))
     """Boundary-layer thickness phi, in units of s (m/s)."""
-    lambda_per_s: float = 0.6
+    lambda_per_s: float = field(default=0.6, metadata=tunable(
+        "LAMBDA", 0.001, 100, "1/s", "SMC sliding-surface slope lambda"))
     """Sliding-surface slope lambda (1/s)."""
-    disturbance_compensation: float = 0.0
+    disturbance_compensation: float = field(default=0.0, metadata=tunable(
+        "DCOMP", 0, 1, "", "SMC share kappa of the estimated mismatch force compensated (eq. C1); 0 off"))
     """kappa (ours): share of the estimated mismatch force m^ d^ compensated (eq. C1); 0 = off."""
-    feedback_lowpass_s: float = 0.0
+    feedback_lowpass_s: float = field(default=0.0, metadata=tunable(
+        "LPF", 0, 10, "s", "SMC feedback low-pass time constant tau (eq. C3); 0 off"))
     """tau (s, ours): low-pass on the feedback part of the thrust (eq. C3); 0 = off."""
 
     def __post_init__(self) -> None:
@@ -40,6 +46,14 @@ class SmcParams:
         require(self.lambda_per_s > 0, "lambda_per_s must be > 0")
         require(0 <= self.disturbance_compensation <= 1, "disturbance_compensation must be in [0, 1]")
         require(0 <= self.feedback_lowpass_s <= 10, "feedback_lowpass_s must be in [0, 10]")
+
+
+INTERNALS = (
+    Internal("s", "m/s", "sliding variable s = z~' + lambda z~, eq. (2)", "surface"),
+    Internal("s_dot", "m/s^2", "its derivative z~'' + lambda z~' (from the estimated z'')", "surface_rate"),
+    Internal("k", "N", "switching gain K", "gain"),
+)
+"""Telemetry internals, in ControlOutput.internals order."""
 
 
 class SlidingModeController:
@@ -59,7 +73,7 @@ class SlidingModeController:
         """Forget the low-pass state (the paper's law has none)."""
         self._lowpass.reset()
 
-    def update(self, estimate: StateEstimate, reference: Reference, dt_s: float) -> ControlOutput:
+    def update(self, dt_s: float, estimate: StateEstimate, reference: Reference) -> ControlOutput:
         p, m = self.params, self.model
         w = estimate.heave_rate_m_s
         err_m = estimate.depth_m - reference.depth_m  # eq. (3)
@@ -71,7 +85,7 @@ class SlidingModeController:
         if p.disturbance_compensation > 0.0:
             demand -= p.disturbance_compensation * m.mass_kg * estimate.disturbance_accel_m_s2  # (C1)
         if p.feedback_lowpass_s > 0.0:
-            demand = self._lowpass.apply(demand, feedforward_n(m, reference), dt_s)  # (C3)
+            demand = self._lowpass.apply(dt_s, demand, feedforward_n(m, reference))  # (C3)
         thrust = clip(demand, m.thrust_limit_n)
         s_dot = estimate.heave_accel_m_s2 - reference.accel_m_s2 + p.lambda_per_s * err_rate
-        return ControlOutput(thrust, demand, thrust != demand, s, s_dot, p.gain_n, 0.0, 0.0, 0.0)
+        return ControlOutput(thrust, demand, thrust != demand, (s, s_dot, p.gain_n))

@@ -6,17 +6,15 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from depthpilot.link import MavEndpoint
-from depthpilot.wire import GROUND_SYSID
-
-GROUND_COMPID = 190  # MAV_COMP_ID_MISSIONPLANNER
+from depthpilot.link import open_endpoint
+from depthpilot.wire import GROUND_COMPID, GROUND_SYSID
 
 
 class MavCollector:
     """Keeps every valid message received on ``url`` (with its wall arrival time)."""
 
     def __init__(self, url: str) -> None:
-        self.endpoint = MavEndpoint(url, sysid=GROUND_SYSID, compid=GROUND_COMPID)
+        self.endpoint = open_endpoint(url, sysid=GROUND_SYSID, compid=GROUND_COMPID)
         self.messages: list[Any] = []
         self.arrivals: list[float] = []
 

@@ -2,32 +2,35 @@
 
 from __future__ import annotations
 
+import dataclasses
 import statistics
 import time
 from typing import Any
 
 import numpy as np
 
-from autopilot.config import AutopilotConfig, make_controller
-from autopilot.control.base import ControllerKind
-from autopilot.estimator import EstimatorKind, EstimatorParams, make_estimator
+from autopilot.config import AutopilotConfig
+from autopilot.registry import ControllerKind, EstimatorKind, make_controller, make_estimator
 from autopilot.trajectory import paper_reference
-from ground.paper import SCENARIOS, load_preset, run_scenario
+from depthpilot.config import evolve
+from lab.paper import SCENARIOS, load_preset, run_scenario
 
 
 def _step_cost_us(kind: ControllerKind, estimator: EstimatorKind, steps: int) -> dict[str, float]:
     config = AutopilotConfig()
-    est = make_estimator(EstimatorParams(kind=estimator), config.model)
-    ctrl = make_controller(config, kind)
+    est = make_estimator(evolve(config.estimator, kind=estimator), config.model)
+    ctrl = make_controller(kind, config)
     rng = np.random.default_rng(0)
-    pressures = 101_325.0 + 10_052.0 * (0.5 + 0.02 * rng.standard_normal(steps))
+    params = config.estimator
+    pa_per_m = params.water_density_kg_m3 * params.gravity_m_s2
+    pressures = params.atmospheric_pa + pa_per_m * (0.5 + 0.02 * rng.standard_normal(steps))
     refs = [paper_reference(0.01 * i) for i in range(steps)]
     samples = []
     for rep in range(5):
         t0 = time.perf_counter_ns()
         for i in range(steps):
             e = est.update(0.01, float(pressures[i]))
-            ctrl.update(e, refs[i], 0.01)
+            ctrl.update(0.01, e, refs[i])
         samples.append((time.perf_counter_ns() - t0) / steps / 1000.0)
         del rep
     return {"median_us": statistics.median(samples), "min_us": min(samples)}
@@ -60,13 +63,12 @@ def run_adaptation_soak(duration_s: float) -> dict[str, Any]:
 
     Scenario fig8 (2 cm noise, Kalman filter) with the disturbance on for the whole run.
     """
-    import dataclasses
     import math
 
     from autopilot.control.asmc import AdaptationMode
     from autopilot.supervisor import Mission
-    from ground.inprocess import run_inprocess
-    from ground.paper import scenario_configs
+    from lab.inprocess import run_inprocess
+    from lab.paper import scenario_configs
     from sitl.disturbance import DisturbanceParams
 
     preset = load_preset("paper")
@@ -75,13 +77,15 @@ def run_adaptation_soak(duration_s: float) -> dict[str, Any]:
     sitl = dataclasses.replace(sitl, disturbance=DisturbanceParams(start_s=0.0, stop_s=math.inf))
     result: dict[str, Any] = {"duration_s": duration_s}
     for mode in AdaptationMode:
-        cfg = dataclasses.replace(ap, asmc=dataclasses.replace(ap.asmc, adaptation=mode))
+        cfg = evolve(ap, asmc=dataclasses.replace(ap.asmc, adaptation=mode))
         t0 = time.perf_counter()
         rec = run_inprocess(sitl, cfg, Mission.paper(duration_s), duration_s)
         n = rec.time_s.size
         result[mode.value] = {
-            "theta_1_at_quarters": [round(float(rec.theta_1[max(0, n * q // 4 - 1)]), 4) for q in (1, 2, 3, 4)],
-            "theta_2_at_quarters": [round(float(rec.theta_2[max(0, n * q // 4 - 1)]), 4) for q in (1, 2, 3, 4)],
+            "theta_1_at_quarters": [round(float(rec.internals["theta1"][max(0, n * q // 4 - 1)]), 4)
+                                    for q in (1, 2, 3, 4)],
+            "theta_2_at_quarters": [round(float(rec.internals["theta2"][max(0, n * q // 4 - 1)]), 4)
+                                    for q in (1, 2, 3, 4)],
             "rmse_m": round(float(np.sqrt(np.mean(np.square(rec.error_m)))), 4),
             "wall_s": round(time.perf_counter() - t0, 1),
         }
@@ -96,7 +100,7 @@ def run_stack_bench(duration_s: float = 60.0, realtime_s: float = 10.0,
     received, measured in the simulator) and one at ``--speed 1`` for ``realtime_s`` seconds
     (pacing jitter: actual minus scheduled send time of each HIL_SENSOR).
     """
-    from ground.stack import Stack, StackConfig
+    from lab.stack import Stack, StackConfig
 
     fly = ("--preset", preset, "--arm", "--mode", "auto", "--mission", "paper",
            "--mission-duration", str(duration_s))

@@ -1,6 +1,6 @@
 """Fleet load: N SITL + autopilot pairs on one Zenoh router, real time, one ground logging all.
 
-    python -m ground.bench_fleet --vehicles 8 --duration 600
+    python -m lab.bench_fleet --vehicles 8 --duration 600
 
 Prints one JSON object: frames logged, frames lost (MAVLink sequence gaps, per vehicle), CPU use
 of every process class (share of one core), and whether each vehicle's telemetry held 50 Hz.
@@ -19,10 +19,10 @@ from pathlib import Path
 from typing import Any
 
 from depthpilot.zenoh_link import ground_options
-from ground.commands import record_tlog
-from ground.stack import Stack, StackConfig, free_tcp_port
+from ground.recorder import record_tlog
 from ground.tlog_reader import read_tlog
 from ground.vehicle import discover
+from lab.stack import Stack, StackConfig, free_tcp_port
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
@@ -61,7 +61,7 @@ def run_fleet(vehicles: int, duration_s: float, out_dir: Path) -> dict[str, Any]
         cpu0 = {k: sum(_cpu_s(p) for p in v) for k, v in pids.items()}
         wall0 = time.monotonic()
         path = out_dir / "fleet.tlog"
-        result = record_tlog(options, path, sysid=None, duration_s=duration_s, live=False)
+        result = record_tlog(options, path, sysid=None, duration_s=duration_s)
         wall = time.monotonic() - wall0
         cpu = {k: round((sum(_cpu_s(p) for p in v) - cpu0[k]) / wall, 3) for k, v in pids.items()}
     finally:
@@ -75,8 +75,8 @@ def run_fleet(vehicles: int, duration_s: float, out_dir: Path) -> dict[str, Any]
     for sysid in range(1, vehicles + 1):
         n = int((ctrl["sysid"] == sysid).sum()) if len(ctrl.get("sysid", ())) else 0
         per_vehicle[sysid] = round(n / duration_s, 1)
-    return {"vehicles": vehicles, "duration_s": duration_s, "frames": result["frames"],
-            "frames_lost": result["lost"],
+    return {"vehicles": vehicles, "duration_s": duration_s, "frames": result.frames,
+            "frames_lost": result.lost,
             "lost_by_sender": {str(k): v for k, v in data.lost_by_sender.items()},
             "ctrl_rate_hz_by_vehicle": per_vehicle,
             "cpu_cores_used": cpu, "cpu_cores_total": round(sum(cpu.values()), 3)}

@@ -1,4 +1,4 @@
-"""Mission items (MISSION_ITEM_INT) and their conversion to and from a depth :class:`Mission`.
+"""Mission items (MISSION_ITEM_INT): the codec both sides use, and what a list of them means.
 
 A :class:`MissionItem` holds what one MISSION_ITEM_INT carries, rounded as the wire rounds it:
 params and z are float32, x/y are int32 (degE7 in global frames, m * 1e4 in local frames, the raw
@@ -11,7 +11,7 @@ always start with it). Supported commands (seq >= 1), depth z in m:
 * MAV_CMD_NAV_WAYPOINT: go to depth, then hold it for param1 s.
 * MAV_CMD_NAV_LOITER_TIME: go to depth, then loiter there for param1 s.
 * MAV_CMD_DO_CHANGE_SPEED: param2 = vertical speed (m/s, > 0) for all following transitions
-  (:attr:`Waypoint.rate_m_s`); param1 (speed type) is ignored.
+  (:attr:`MissionLeg.rate_m_s`); param1 (speed type) is ignored.
 * MAV_CMD_NAV_LAND: surface (depth 0, hold 0), then go on with the next item, if any.
 
 Frames of the navigation commands: MAV_FRAME_LOCAL_NED (z = depth, + down) and
@@ -19,20 +19,22 @@ MAV_FRAME_GLOBAL_RELATIVE_ALT(_INT) (z = altitude relative to the surface, + up,
 x/y lat/lon are not used but must be in range). DO_CHANGE_SPEED and NAV_LAND use no position,
 so their frame is not checked (QGC writes MAV_FRAME_MISSION for DO_ commands). Only the fields an
 item uses are checked; the error codes are listed in docs/missions.md.
+
+:func:`decode_items` turns a validated list into :class:`MissionLeg` values (depth, hold, rate):
+what the vehicle will fly, with no dependence on the autopilot's trajectory types, so the ground
+station validates a mission file exactly as the vehicle will, without importing the vehicle.
 """
 
 from __future__ import annotations
 
 import enum
 import math
-import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from autopilot.supervisor import Mission
-from autopilot.trajectory import Waypoint
-from depthpilot.link import mavlink
+from depthpilot.dialect import mavlink
+from depthpilot.wire import DEG_E7_PER_DEG, LOCAL_XY_PER_M, float32
 
 
 class MissionResult(enum.IntEnum):
@@ -89,8 +91,6 @@ RELATIVE_ALT_FRAMES = frozenset({mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
 """z = altitude above the surface (+ up): depth = -z."""
 NAV_FRAMES = RELATIVE_ALT_FRAMES | {mavlink.MAV_FRAME_LOCAL_NED}
 """Frames accepted for the items that carry a depth."""
-SUPPORTED_COMMANDS = frozenset({mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LOITER_TIME,
-                                mavlink.MAV_CMD_DO_CHANGE_SPEED, mavlink.MAV_CMD_NAV_LAND})
 HOME_SEQ = 0
 """Item 0 is home: stored and returned, never flown."""
 
@@ -98,22 +98,17 @@ _INT_RANGES = {"seq": (0, 0xFFFF), "frame": (0, 0xFF), "command": (0, 0xFFFF), "
                "autocontinue": (0, 0xFF), "x": (-(2**31), 2**31 - 1), "y": (-(2**31), 2**31 - 1),
                "mission_type": (0, 0xFF)}
 _FLOAT_FIELDS = ("param1", "param2", "param3", "param4", "z")
-
-
-def _float32(value: float) -> float:
-    try:
-        return float(struct.unpack("<f", struct.pack("<f", value))[0])
-    except OverflowError:
-        return math.copysign(math.inf, value)
+MAX_LATITUDE_E7 = round(90 * DEG_E7_PER_DEG)
+MAX_LONGITUDE_E7 = round(180 * DEG_E7_PER_DEG)
 
 
 def xy_scale(frame: int) -> float:
     """MISSION_ITEM_INT x/y units per MISSION_ITEM float unit in ``frame`` (1e7, 1e4 or 1)."""
     if frame in GLOBAL_FRAMES:
-        return 1e7
+        return DEG_E7_PER_DEG
     if frame == mavlink.MAV_FRAME_MISSION:
         return 1.0
-    return 1e4
+    return LOCAL_XY_PER_M
 
 
 @dataclass(frozen=True, kw_only=True, slots=True, eq=False)
@@ -141,7 +136,7 @@ class MissionItem:
                 raise MissionItemError(self.seq if name != "seq" else 0, MissionResult.ERROR,
                                        f"{name} = {value!r} is not an integer in [{lo}, {hi}]")
         for name in _FLOAT_FIELDS:
-            object.__setattr__(self, name, _float32(float(getattr(self, name))))
+            object.__setattr__(self, name, float32(float(getattr(self, name))))
 
     def _key(self) -> tuple[object, ...]:
         floats = tuple("nan" if math.isnan(v) else v for v in (getattr(self, n) for n in _FLOAT_FIELDS))
@@ -238,9 +233,9 @@ def _depth_m(item: MissionItem, depth_limit_m: float) -> float:
                                f"frame {_name('MAV_FRAME', item.frame)} not supported")
     z = _finite(item, item.z, MissionResult.INVALID_PARAM7, "z")
     if item.frame in RELATIVE_ALT_FRAMES:
-        if abs(item.x) > 90 * 10**7:
+        if abs(item.x) > MAX_LATITUDE_E7:
             raise MissionItemError(item.seq, MissionResult.INVALID_PARAM5_X, "latitude out of range")
-        if abs(item.y) > 180 * 10**7:
+        if abs(item.y) > MAX_LONGITUDE_E7:
             raise MissionItemError(item.seq, MissionResult.INVALID_PARAM6_Y, "longitude out of range")
         z = -z
     depth_m = z + 0.0  # -0.0 -> 0.0
@@ -258,14 +253,28 @@ def _name(enum_name: str, value: int) -> str:
     return entry.name if entry is not None else str(value)
 
 
-def items_to_mission(items: Sequence[MissionItem], depth_limit_m: float, *, from_seq: int = 1) -> Mission:
-    """The depth mission flown by ``items`` (item 0 is home and skipped).
+@dataclass(frozen=True, kw_only=True, slots=True)
+class MissionLeg:
+    """One flown step of a mission: go to ``depth_m`` (m, + down), then hold it ``hold_s`` (s).
+
+    ``rate_m_s`` caps the vertical speed of the transition (m/s, from DO_CHANGE_SPEED), None for
+    the vehicle's limits; ``seq`` is the item it came from (for MISSION_ITEM_REACHED).
+    """
+
+    seq: int
+    depth_m: float
+    hold_s: float = 0.0
+    rate_m_s: float | None = None
+
+
+def decode_items(items: Sequence[MissionItem], depth_limit_m: float, *, from_seq: int = 1
+                 ) -> tuple[MissionLeg, ...]:
+    """The legs flown by ``items`` (item 0 is home and skipped).
 
     Every item is validated; flying starts at item ``from_seq`` (>= 1), earlier DO_CHANGE_SPEED
     items still setting the rate. Raises :class:`MissionItemError` for the first bad item.
     """
-    waypoints: list[Waypoint] = []
-    seqs: list[int] = []
+    legs: list[MissionLeg] = []
     rate_m_s: float | None = None
     for index, item in enumerate(items):
         if item.seq != index:
@@ -280,9 +289,9 @@ def items_to_mission(items: Sequence[MissionItem], depth_limit_m: float, *, from
             hold_s = _finite(item, item.param1, MissionResult.INVALID_PARAM1, "hold time")
             if hold_s < 0.0:
                 raise MissionItemError(index, MissionResult.INVALID_PARAM1, f"hold time {hold_s} s < 0")
-            waypoint = Waypoint(depth_m=depth_m, hold_s=hold_s + 0.0, rate_m_s=rate_m_s)
+            leg = MissionLeg(seq=index, depth_m=depth_m, hold_s=hold_s + 0.0, rate_m_s=rate_m_s)
         elif command == mavlink.MAV_CMD_NAV_LAND:
-            waypoint = Waypoint(depth_m=0.0, hold_s=0.0, rate_m_s=rate_m_s)
+            leg = MissionLeg(seq=index, depth_m=0.0, hold_s=0.0, rate_m_s=rate_m_s)
         elif command == mavlink.MAV_CMD_DO_CHANGE_SPEED:
             rate_m_s = _finite(item, item.param2, MissionResult.INVALID_PARAM2, "speed")
             if rate_m_s <= 0.0:
@@ -292,30 +301,29 @@ def items_to_mission(items: Sequence[MissionItem], depth_limit_m: float, *, from
             raise MissionItemError(index, MissionResult.UNSUPPORTED,
                                    f"command {_name('MAV_CMD', command)} not supported")
         if index >= from_seq:
-            waypoints.append(waypoint)
-            seqs.append(index)
-    return Mission(waypoints=tuple(waypoints), start_depth_m=None, item_seqs=tuple(seqs))
+            legs.append(leg)
+    return tuple(legs)
 
 
-def mission_to_items(mission: Mission) -> list[MissionItem]:
-    """Items flying ``mission``: home, then NAV_WAYPOINTs in MAV_FRAME_LOCAL_NED, with a
-    DO_CHANGE_SPEED before each waypoint whose rate differs from the previous one.
+def items_from_legs(legs: Sequence[MissionLeg]) -> list[MissionItem]:
+    """Items flying ``legs``: home, then NAV_WAYPOINTs in MAV_FRAME_LOCAL_NED, with a
+    DO_CHANGE_SPEED before each leg whose rate differs from the previous one (seqs renumbered).
 
-    Raises ValueError for what items cannot express: ``start_depth_m``, ``transition_s``, or a
-    waypoint without a rate after one with a rate. ``items_to_mission`` of the result equals
-    ``mission`` when its depths and times are float32 values.
+    Raises ValueError for a leg without a rate after one with a rate (DO_CHANGE_SPEED cannot
+    return to the vehicle's own limits). ``decode_items`` of the result gives ``legs`` back
+    (renumbered) when depths, holds and rates are float32 values.
     """
-    if mission.start_depth_m is not None:
-        raise ValueError("a mission with a start depth cannot be expressed as mission items")
     items = [home_item()]
     rate_m_s: float | None = None
-    for i, wp in enumerate(mission.waypoints):
-        if wp.transition_s is not None:
-            raise ValueError(f"waypoint {i}: a forced transition time cannot be expressed as a mission item")
-        if wp.rate_m_s != rate_m_s:
-            if wp.rate_m_s is None:
-                raise ValueError(f"waypoint {i}: cannot return to the default rate with DO_CHANGE_SPEED")
-            rate_m_s = wp.rate_m_s
+    for i, leg in enumerate(legs):
+        if leg.rate_m_s != rate_m_s:
+            if leg.rate_m_s is None:
+                raise ValueError(f"leg {i}: cannot return to the default rate with DO_CHANGE_SPEED")
+            rate_m_s = leg.rate_m_s
             items.append(speed_item(len(items), rate_m_s))
-        items.append(waypoint_item(len(items), wp.depth_m, wp.hold_s))
+        items.append(waypoint_item(len(items), leg.depth_m, leg.hold_s))
     return items
+
+
+NO_MISSION_TOTAL = 0xFFFF
+"""MISSION_CURRENT.total when no mission is stored (UINT16_MAX, as the protocol says)."""

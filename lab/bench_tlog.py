@@ -1,6 +1,6 @@
 """Benchmark: :func:`ground.tlog_reader.read_tlog` against pymavlink's mavlogdump.py.
 
-``python -m ground.bench_tlog [--frames 1000000]`` builds (once, cached in the temp dir) a tlog
+``python -m lab.bench_tlog [--frames 1000000]`` builds (once, cached in the temp dir) a tlog
 with our telemetry mix, times read_tlog on it, then mavlogdump.py with ``--types`` of the analysed
 types and with all types (output to /dev/null), and prints JSON.
 """
@@ -16,16 +16,26 @@ import tempfile
 import time
 from pathlib import Path
 
-from depthpilot.link import mavlink
+from depthpilot.debug_arrays import CTRL, SIM_TRUTH
+from depthpilot.dialect import mavlink
 from depthpilot.wire import (
+    ACTUATOR_OUTPUTS,
     AUTOPILOT_COMPID,
-    CTRL_ARRAY_ID,
-    CTRL_ARRAY_NAME,
-    SIM_TRUTH_ARRAY_ID,
-    SIM_TRUTH_NAME,
+    AUTOPILOT_TYPE,
+    SIM_HEARTBEAT_TYPE,
     SITL_COMPID,
+    VEHICLE_TYPE,
+    Mode,
+    accel_m_s2_to_mg,
+    base_mode,
+    depth_m_to_alt_mm,
+    rate_m_s_to_vz_cm_s,
+    thrust_n_to_wire_control,
+    usec_to_boot_ms,
 )
 from ground.tlog_reader import WANTED_TYPES, read_tlog
+
+FULL_THRUST_N = 100.0
 
 START_US = 1_750_000_000_000_000
 TICK_US = 20_000
@@ -35,30 +45,35 @@ TICK_US = 20_000
 def _tick_messages(ap: mavlink.MAVLink, sim: mavlink.MAVLink, k: int) -> list[tuple[mavlink.MAVLink, object]]:
     """Messages of one 50 Hz tick ``k``: fast streams every tick, 1 Hz ones every 50th."""
     t_us = k * TICK_US
-    ms = t_us // 1000
+    ms = usec_to_boot_ms(t_us)
     depth_m = 5.0 + 2.0 * math.sin(k * 0.01)
     rate = 0.02 * math.cos(k * 0.01)
     accel = -0.0002 * math.sin(k * 0.01)
     thrust = 10.0 * math.sin(k * 0.013)
-    ctrl = [thrust, 0.01 * k % 3, -0.1, 1.5, 0.7, 0.3, 0.2, depth_m, rate, accel, depth_m + 0.01, rate, accel,
-            1.0, 0.0]
+    ctrl = {**{f: 0.0 for f in CTRL.fields}, "thrust_n": thrust, "thrust_demand_n": thrust,
+            "depth_est_m": depth_m, "rate_est_m_s": rate, "accel_est_m_s2": accel,
+            "depth_ref_m": depth_m + 0.01,
+            "rate_ref_m_s": rate, "accel_ref_m_s2": accel, "mode": 2.0, "controller": 1.0,
+            "internal_0": 0.01 * k % 3, "internal_1": -0.1, "internal_2": 1.5, "internal_3": 0.7,
+            "internal_4": 0.3, "internal_5": 0.2}
     out: list[tuple[mavlink.MAVLink, object]] = [
-        (ap, ap.debug_float_array_encode(t_us, CTRL_ARRAY_NAME, CTRL_ARRAY_ID,
-                                         ctrl + [0.0] * (58 - len(ctrl)))),
+        (ap, ap.debug_float_array_encode(t_us, CTRL.wire_name, CTRL.array_id, CTRL.encode(ctrl))),
         (ap, ap.local_position_ned_encode(ms, 0.0, 0.0, depth_m, 0.0, 0.0, rate)),
         (ap, ap.scaled_pressure_encode(ms, 1013.25 + depth_m * 100.5, 0.0, 1520)),
         (ap, ap.position_target_local_ned_encode(ms, 1, 0x0DDB, 0.0, 0.0, depth_m + 0.01, 0.0, 0.0, rate,
                                                  0.0, 0.0, accel, 0.0, 0.0)),
-        (ap, ap.actuator_output_status_encode(t_us, 1, [thrust / 100.0] + [0.0] * 31)),
+        (ap, ap.actuator_output_status_encode(t_us, 1, [thrust_n_to_wire_control(thrust, FULL_THRUST_N)]
+                                              + [0.0] * (ACTUATOR_OUTPUTS - 1))),
         (sim, sim.hil_state_quaternion_encode(t_us, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0, 0,
-                                              round(-depth_m * 1000), 0, 0, round(rate * 100), 0, 0, 0, 0,
-                                              round(accel * 102))),
-        (sim, sim.debug_float_array_encode(t_us, SIM_TRUTH_NAME, SIM_TRUTH_ARRAY_ID,
-                                           [depth_m, rate, accel, thrust, 0.5] + [0.0] * 53)),
+                                              depth_m_to_alt_mm(depth_m), 0, 0, rate_m_s_to_vz_cm_s(rate), 0, 0,
+                                              0, 0, accel_m_s2_to_mg(accel))),
+        (sim, sim.debug_float_array_encode(t_us, SIM_TRUTH.wire_name, SIM_TRUTH.array_id,
+                                           SIM_TRUTH.encode_row((depth_m, rate, accel, thrust, 0.5)))),
     ]
     if k % 50 == 0:
-        out += [(ap, ap.heartbeat_encode(mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_GENERIC, 209, 1, 4)),
-                (sim, sim.heartbeat_encode(mavlink.MAV_TYPE_GENERIC, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 4)),
+        out += [(ap, ap.heartbeat_encode(VEHICLE_TYPE, AUTOPILOT_TYPE, base_mode(Mode.DEPTH_HOLD),
+                                         Mode.DEPTH_HOLD.value, mavlink.MAV_STATE_ACTIVE)),
+                (sim, sim.heartbeat_encode(*SIM_HEARTBEAT_TYPE, 0, 0, mavlink.MAV_STATE_ACTIVE)),
                 (ap, ap.sys_status_encode(0x20000, 0x20000, 0x20000, 0, 0, -1, -1, 0, 0, 0, 0, 0, 0)),
                 (ap, ap.mission_current_encode(k // 5000))]
     if k % 500 == 0:

@@ -18,14 +18,16 @@ from typing import Any
 
 import numpy as np
 
-from depthpilot.link import mavlink
+from depthpilot.dialect import mavlink
+from depthpilot.frames import frame_header
+from depthpilot.wire import VEHICLE_SYSID_DEFAULT
 from depthpilot.zenoh_link import ground_options
-from ground.commands import frame_msgid, record_tlog
-from ground.inprocess import RunRecord
 from ground.logread import read_flight
-from ground.paper import Preset, Scenario, run_paper, scenario_configs
-from ground.stack import Stack, StackConfig, free_tcp_port
+from ground.recorder import RecordResult, record_tlog
 from ground.vehicle import GroundError, VehicleClient
+from lab.inprocess import RunRecord
+from lab.paper import Preset, Scenario, run_paper, scenario_configs
+from lab.stack import Stack, StackConfig, free_tcp_port
 
 
 def record_from_tlog(path: Path) -> RunRecord:
@@ -33,13 +35,16 @@ def record_from_tlog(path: Path) -> RunRecord:
     flight = read_flight(path)
     c, t = flight.ctrl, flight.truth
     nan = np.full(flight.time_s.size, math.nan)
+    flown = flight.internals
+    if len(flown) != 1:
+        raise GroundError(f"{path}: expected one controller kind in the log, found {sorted(flown) or 'none'}")
+    (controller, internals), = flown.items()
     return RunRecord(
         time_s=flight.time_s, depth_true_m=t["depth_m"], rate_true_m_s=t["heave_rate_m_s"],
         accel_true_m_s2=t["heave_accel_m_s2"], depth_measured_m=nan, depth_est_m=c["depth_est_m"],
         rate_est_m_s=c["rate_est_m_s"], accel_est_m_s2=c["accel_est_m_s2"], depth_ref_m=c["depth_ref_m"],
-        rate_ref_m_s=c["rate_ref_m_s"], accel_ref_m_s2=c["accel_ref_m_s2"], thrust_n=c["thrust_n"], s=c["s"],
-        s_dot=c["s_dot"], gain_1=c["k1"], gain_2=c["k2"], theta_1=c["theta1"], theta_2=c["theta2"],
-        disturbance_n=t["disturbance_n"])
+        rate_ref_m_s=c["rate_ref_m_s"], accel_ref_m_s2=c["accel_ref_m_s2"], thrust_n=c["thrust_n"],
+        disturbance_n=t["disturbance_n"], internals=internals, controller=controller)
 
 
 def fly_scenario(preset: Preset, scenario: Scenario, tlog: Path, *, duration_s: float | None = None,
@@ -61,15 +66,20 @@ def fly_scenario(preset: Preset, scenario: Scenario, tlog: Path, *, duration_s: 
     if sitl.sensor.seed != sitl.disturbance.seed + 1:
         raise GroundError("the stack derives the sensor seed as disturbance seed + 1")
     subscribed, flown = threading.Event(), threading.Event()
-    result: dict[str, float] = {}
+    result: list[RecordResult] = []
     ack = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
+
+    def is_ack(frame: bytes) -> bool:
+        header = frame_header(frame)
+        return flown.is_set() and header is not None and header.msgid == ack
+
     with Stack(cfg) as stack:
         stack.start_autopilot()
-        vehicle = VehicleClient(options, 1, discover_timeout_s=30)
+        vehicle = VehicleClient(options, VEHICLE_SYSID_DEFAULT, discover_timeout_s=30)
         try:
-            logger = threading.Thread(target=lambda: result.update(record_tlog(
-                options, tlog, sysid=1, duration_s=timeout_s, live=False, ready=subscribed.set,
-                stop_after=lambda f: flown.is_set() and frame_msgid(f) == ack)), daemon=True)
+            logger = threading.Thread(target=lambda: result.append(record_tlog(
+                options, tlog, sysid=VEHICLE_SYSID_DEFAULT, duration_s=timeout_s, ready=subscribed.set,
+                stop_after=is_ack)), daemon=True)
             logger.start()
             if not subscribed.wait(30):
                 raise GroundError("timeout: the logger did not start")
@@ -81,8 +91,10 @@ def fly_scenario(preset: Preset, scenario: Scenario, tlog: Path, *, duration_s: 
             logger.join(60)
         finally:
             vehicle.close()
-    if result.get("lost", 0):
-        raise GroundError(f"{tlog}: {result['lost']} frames lost in logging")
+    if not result:
+        raise GroundError(f"{tlog}: the logger did not finish")
+    if result[0].lost:
+        raise GroundError(f"{tlog}: {result[0].lost} frames lost in logging")
     return record_from_tlog(tlog)
 
 

@@ -17,13 +17,15 @@ from typing import Any
 
 import numpy as np
 
-from depthpilot.link import mavlink
+from depthpilot.dialect import mavlink
+from depthpilot.frames import frame_header
+from depthpilot.wire import ARM_PARAM, AUTOPILOT_COMPID, DISARM_PARAM, VEHICLE_SYSID_DEFAULT, Mode
 from depthpilot.zenoh_link import ground_options
-from ground.commands import frame_msgid, record_tlog
 from ground.logread import FlightLog, read_flight
 from ground.metrics import rmse, total_variation_per_s
-from ground.stack import Stack, StackConfig, free_tcp_port
+from ground.recorder import RecordResult, record_tlog
 from ground.vehicle import GroundError, VehicleClient
+from lab.stack import Stack, StackConfig, free_tcp_port
 
 
 @dataclass(frozen=True)
@@ -41,7 +43,7 @@ def demo_mission_path() -> Path:
 def _arm(vehicle: VehicleClient, timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
     while True:
-        result = vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        result = vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, ARM_PARAM)
         if result == mavlink.MAV_RESULT_ACCEPTED:
             return
         if result != mavlink.MAV_RESULT_TEMPORARILY_REJECTED or time.monotonic() > deadline:
@@ -51,7 +53,7 @@ def _arm(vehicle: VehicleClient, timeout_s: float) -> None:
 
 def flight_summary(flight: FlightLog) -> dict[str, float]:
     """Metrics over the AUTO part of the flight, errors against SITL ground truth."""
-    auto = flight.ctrl["mode"] == 2.0
+    auto = flight.ctrl["mode"] == Mode.AUTO.value
     if not np.any(auto):
         raise GroundError("the log holds no AUTO flight")
     t = flight.time_s[auto]
@@ -103,20 +105,26 @@ def run_demo(out_dir: Path, *, preset: str = "tuned", controller: str = "asmc",
                       sitl_args=("--preset", preset, "--speed", "0", "--noise", "0.02"),
                       autopilot_args=("--preset", preset, "--controller", controller))
     subscribed, finished = threading.Event(), threading.Event()
-    log_result: dict[str, float] = {}
+    log_result: list[RecordResult] = []
+    ack = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
+
+    def is_ack(frame: bytes) -> bool:
+        header = frame_header(frame)
+        return finished.is_set() and header is not None and header.msgid == ack
+
+    sysid = VEHICLE_SYSID_DEFAULT
     with Stack(cfg) as stack:
         stack.start_autopilot()
-        vehicle = VehicleClient(options, 1, discover_timeout_s=30)
+        vehicle = VehicleClient(options, sysid, discover_timeout_s=30)
         try:
-            ack = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
-            logger = threading.Thread(target=lambda: log_result.update(record_tlog(
-                options, tlog, sysid=1, duration_s=timeout_s, live=False, ready=subscribed.set,
-                stop_after=lambda f: finished.is_set() and frame_msgid(f) == ack)), daemon=True)
+            logger = threading.Thread(target=lambda: log_result.append(record_tlog(
+                options, tlog, sysid=sysid, duration_s=timeout_s, ready=subscribed.set, stop_after=is_ack)),
+                daemon=True)
             logger.start()
             if not subscribed.wait(30):
                 raise GroundError("timeout: the logger did not start")
             progress(f"uploading {len(items) - 1} mission items")
-            mission_client.upload(vehicle, vehicle.mav, items, mission_client.Target(1, 1))
+            mission_client.upload(vehicle, vehicle.mav, items, mission_client.Target(sysid, AUTOPILOT_COMPID))
             progress("starting the simulator (lockstep, as fast as possible)")
             stack.start_sitl()
             _arm(vehicle, 30)
@@ -127,14 +135,17 @@ def run_demo(out_dir: Path, *, preset: str = "tuned", controller: str = "asmc",
             if done is None:
                 raise GroundError("timeout: the mission did not complete")
             progress("mission complete")
-            vehicle.require(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, what="disarm")
+            vehicle.require(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, DISARM_PARAM, what="disarm")
             finished.set()
-            vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0)  # the logger stops after this ACK
+            # The logger stops after this ACK.
+            vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, DISARM_PARAM)
             logger.join(60)
         finally:
             vehicle.close()
     flight = read_flight(tlog)
     summary = flight_summary(flight)
-    summary.update({"frames": log_result.get("frames", 0), "frames_lost": log_result.get("lost", 0)})
+    if not log_result:
+        raise GroundError("the logger did not finish")
+    summary.update({"frames": log_result[0].frames, "frames_lost": log_result[0].lost})
     plot_flight(flight, plot, f"depthpilot demo: {controller} ({preset} preset), 2 cm sensor noise")
     return DemoResult(tlog, plot, summary)

@@ -20,6 +20,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from ground.vehicle import GroundError
+
 
 def free_udp_port() -> int:
     """A UDP port on 127.0.0.1 that was free a moment ago."""
@@ -35,7 +37,7 @@ def free_tcp_port() -> int:
         return int(s.getsockname()[1])
 
 
-class StackError(RuntimeError):
+class StackError(GroundError):
     """A child process failed or did not finish in time."""
 
 

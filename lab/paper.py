@@ -14,18 +14,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from autopilot.config import AutopilotConfig, autopilot_config_from_toml
-from autopilot.control.base import ControllerKind
-from autopilot.estimator import EstimatorKind
+from autopilot.registry import ControllerKind, EstimatorKind
 from autopilot.supervisor import Mission
-from depthpilot.config import ConfigError, from_mapping, require
+from depthpilot.config import ConfigError, evolve, from_mapping, require
 from depthpilot.presets import preset_document
-from ground.inprocess import RunRecord, run_inprocess
 from ground.metrics import rmse_after, time_to_converge_s, total_variation_per_s
+from lab.inprocess import RunRecord, run_inprocess
 from sitl.config import SitlConfig, sitl_config_from_toml
 
 METRICS_COLUMNS = ("scenario", "controller", "z0_m", "noise", "thrust_t0_n", "peak_thrust_n",
                    "t_converge_s", "rmse_after20_m", "chattering_n_per_s", "peak_gain")
+
+
+NONE, KALMAN = EstimatorKind("none"), EstimatorKind("kalman")
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -34,8 +38,8 @@ class ScenarioSettings:
 
     duration_s: float = 60.0
     noise_m: float = 0.02
-    noiseless_estimator: EstimatorKind = EstimatorKind.NONE
-    noisy_estimator: EstimatorKind = EstimatorKind.KALMAN
+    noiseless_estimator: EstimatorKind = NONE
+    noisy_estimator: EstimatorKind = KALMAN
 
     def __post_init__(self) -> None:
         require(self.duration_s > 20.0, "duration_s must be > 20 (RMSE is taken after 20 s)")
@@ -53,17 +57,19 @@ class Scenario:
     title: str
 
 
+SMC, ASMC = ControllerKind("smc"), ControllerKind("asmc")
+
 SCENARIOS = (
-    Scenario("fig1", ControllerKind.SMC, 0.0, False, "Fig. 1: conventional SMC, z(0) = 0 m"),
-    Scenario("fig2", ControllerKind.SMC, 1.0, False, "Fig. 2: conventional SMC, z(0) = 1 m"),
-    Scenario("fig3", ControllerKind.SMC, -1.0, False, "Fig. 3: conventional SMC, z(0) = -1 m"),
-    Scenario("fig4", ControllerKind.ASMC, 0.0, False, "Fig. 4: ASMC, z(0) = 0 m"),
-    Scenario("fig5", ControllerKind.ASMC, 1.0, False, "Fig. 5: ASMC, z(0) = 1 m"),
-    Scenario("fig6", ControllerKind.ASMC, -1.0, False, "Fig. 6: ASMC, z(0) = -1 m"),
-    Scenario("fig7", ControllerKind.SMC, 0.0, True, "Fig. 7: conventional SMC with noise, z(0) = 0 m"),
-    Scenario("fig8", ControllerKind.ASMC, 0.0, True, "Fig. 8: ASMC with noise, z(0) = 0 m"),
-    Scenario("fig9", ControllerKind.SMC, -1.0, True, "Extra: conventional SMC with noise, z(0) = -1 m"),
-    Scenario("fig10", ControllerKind.ASMC, -1.0, True, "Extra: ASMC with noise, z(0) = -1 m"),
+    Scenario("fig1", SMC, 0.0, False, "Fig. 1: conventional SMC, z(0) = 0 m"),
+    Scenario("fig2", SMC, 1.0, False, "Fig. 2: conventional SMC, z(0) = 1 m"),
+    Scenario("fig3", SMC, -1.0, False, "Fig. 3: conventional SMC, z(0) = -1 m"),
+    Scenario("fig4", ASMC, 0.0, False, "Fig. 4: ASMC, z(0) = 0 m"),
+    Scenario("fig5", ASMC, 1.0, False, "Fig. 5: ASMC, z(0) = 1 m"),
+    Scenario("fig6", ASMC, -1.0, False, "Fig. 6: ASMC, z(0) = -1 m"),
+    Scenario("fig7", SMC, 0.0, True, "Fig. 7: conventional SMC with noise, z(0) = 0 m"),
+    Scenario("fig8", ASMC, 0.0, True, "Fig. 8: ASMC with noise, z(0) = 0 m"),
+    Scenario("fig9", SMC, -1.0, True, "Extra: conventional SMC with noise, z(0) = -1 m"),
+    Scenario("fig10", ASMC, -1.0, True, "Extra: ASMC with noise, z(0) = -1 m"),
 )
 
 
@@ -101,7 +107,7 @@ def scenario_configs(preset: Preset, scenario: Scenario) -> tuple[SitlConfig, Au
     kind = sc.noisy_estimator if scenario.noisy else sc.noiseless_estimator
     ap = dataclasses.replace(
         preset.autopilot, controller=scenario.controller,
-        estimator=dataclasses.replace(preset.autopilot.estimator, kind=kind))
+        estimator=evolve(preset.autopilot.estimator, kind=kind))
     return sitl, ap
 
 
@@ -115,7 +121,8 @@ def run_scenario(preset: Preset, scenario: Scenario) -> RunRecord:
 def scenario_metrics(preset: Preset, scenario: Scenario, record: RunRecord) -> dict[str, Any]:
     """One metrics.csv row (units in the column names; error against ground truth)."""
     t, err, u = record.time_s, record.error_m, record.thrust_n
-    peak_gain = float(max(record.gain_1.max(), record.gain_2.max()))
+    gains = record.internals_with_role("gain")
+    peak_gain = float(max(float(np.nanmax(g)) for g in gains.values())) if gains else math.nan
     return {
         "scenario": scenario.name,
         "controller": scenario.controller.value,
@@ -160,7 +167,7 @@ def run_paper(preset: Preset, out_dir: Path, *, plot: bool = True,
         record = run_scenario(preset, scenario) if fly is None else fly(preset, scenario, out_dir)
         rows.append(scenario_metrics(preset, scenario, record))
         if plot:
-            from ground.plots import plot_scenario
+            from lab.plots import plot_scenario
 
             plot_scenario(record, scenario.title + f" [{preset.name}{label}]",
                           out_dir / f"{scenario.name}_{scenario.controller.value}.png")

@@ -10,27 +10,30 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from autopilot.config import AutopilotConfig
-from autopilot.control.base import ControllerKind
+from autopilot.registry import ControllerKind, controller_spec
 from autopilot.supervisor import Mission, Mode, boot
-from autopilot.types import ControlOutput, Reference, StateEstimate
+from autopilot.types import Reference, StateEstimate
 from depthpilot.config import ConfigError
 from depthpilot.wire import (
     pressure_pa_to_wire_hpa,
     thrust_n_to_wire_control,
+    usec_to_s,
     wire_hpa_to_pressure_pa,
 )
 from sitl.config import SitlConfig
 from sitl.sim import VehicleSim
 
 _NAN = math.nan
-_NO_OUTPUT = ControlOutput(_NAN, _NAN, False, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN)
 _NO_ESTIMATE = StateEstimate(_NAN, _NAN, _NAN)
 _NO_REF = Reference(_NAN, _NAN, _NAN)
+_COLUMNS = ("time_s", "depth_true_m", "rate_true_m_s", "accel_true_m_s2", "depth_measured_m", "depth_est_m",
+            "rate_est_m_s", "accel_est_m_s2", "depth_ref_m", "rate_ref_m_s", "accel_ref_m_s2", "thrust_n",
+            "disturbance_n")
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,18 +54,21 @@ class RunRecord:
     accel_ref_m_s2: np.ndarray
     thrust_n: np.ndarray
     """Thrust commanded (N) after the wire round trip."""
-    s: np.ndarray
-    s_dot: np.ndarray
-    gain_1: np.ndarray
-    gain_2: np.ndarray
-    theta_1: np.ndarray
-    theta_2: np.ndarray
     disturbance_n: np.ndarray
+    internals: dict[str, np.ndarray] = field(default_factory=dict)
+    """The controller's internals by name (its registry row's ``internals``; NaN while not flying)."""
+    controller: str = ""
+    """The controller kind flown."""
 
     @property
     def error_m(self) -> np.ndarray:
         """True depth minus desired depth (m)."""
         return self.depth_true_m - self.depth_ref_m
+
+    def internals_with_role(self, role: str) -> dict[str, np.ndarray]:
+        """The internals whose registry role is ``role`` (e.g. ``gain``)."""
+        return {i.name: self.internals[i.name] for i in controller_spec(self.controller).internals
+                if i.role == role and i.name in self.internals}
 
 
 def run_inprocess(sitl: SitlConfig, autopilot: AutopilotConfig, mission: Mission,
@@ -81,8 +87,9 @@ def run_inprocess(sitl: SitlConfig, autopilot: AutopilotConfig, mission: Mission
     ticks_per_control = round(ratio)
     chunk_ticks = math.gcd(ticks_per_control, sim.ticks_per_sample)
     n_steps = round(duration_s * autopilot.control_rate_hz) + 1
-    names = [f.name for f in fields(RunRecord)]
-    cols = {name: np.empty(n_steps) for name in names}
+    cols = {name: np.empty(n_steps) for name in _COLUMNS}
+    internal_names = [i.name for i in controller_spec(autopilot.controller).internals]
+    internals = np.full((n_steps, len(internal_names)), np.nan)
     max_thrust_n = sitl.thruster.max_thrust_n
     full_thrust_n = autopilot.model.full_thrust_n
     est_params = autopilot.estimator
@@ -96,18 +103,19 @@ def run_inprocess(sitl: SitlConfig, autopilot: AutopilotConfig, mission: Mission
                 pending_pa = wire_hpa_to_pressure_pa(pressure_pa_to_wire_hpa(sample.pressure_pa))
         truth = sim.truth()
         # Same float the autopilot process derives from HIL_SENSOR.time_usec.
-        step = loop.step(sim.time_usec / 1e6, pending_pa)
+        step = loop.step(usec_to_s(sim.time_usec), pending_pa)
         measured = (est_params.depth_from_pressure_m(pending_pa) if pending_pa is not None
                     else np.nan)
         pending_pa = None
         command = thrust_n_to_wire_control(step.thrust_n, full_thrust_n)
-        out, est, ref = step.output or _NO_OUTPUT, step.estimate or _NO_ESTIMATE, step.reference or _NO_REF
+        est, ref = step.estimate or _NO_ESTIMATE, step.reference or _NO_REF
         row = (sim.time_s, truth.depth_m, truth.heave_rate_m_s, truth.heave_accel_m_s2, measured,
                est.depth_m, est.heave_rate_m_s, est.heave_accel_m_s2, ref.depth_m, ref.rate_m_s,
-               ref.accel_m_s2, command * max_thrust_n, out.s, out.s_dot, out.gain_1, out.gain_2,
-               out.theta_1, out.theta_2, sim.last_disturbance_n)
-        for name, value in zip(names, row, strict=True):
+               ref.accel_m_s2, command * max_thrust_n, sim.last_disturbance_n)
+        for name, value in zip(_COLUMNS, row, strict=True):
             cols[name][j] = value
+        if step.output is not None:
+            internals[j, :len(step.output.internals)] = step.output.internals
         if j + 1 < n_steps:
             # Advance in chunks that end on every sensor tick in between control ticks.
             done = 0
@@ -120,4 +128,5 @@ def run_inprocess(sitl: SitlConfig, autopilot: AutopilotConfig, mission: Mission
                     if sample is not None:
                         pending_pa = wire_hpa_to_pressure_pa(
                             pressure_pa_to_wire_hpa(sample.pressure_pa))
-    return RunRecord(**cols)
+    return RunRecord(**cols, internals={name: internals[:, i] for i, name in enumerate(internal_names)},
+                     controller=autopilot.controller.value)

@@ -1,16 +1,17 @@
-"""Long-run fuzzer of the autopilot's inbound frame handling (``python -m ground.fuzz --cases N``).
+"""Long-run fuzzer of the autopilot's inbound frame handling (``python -m lab.fuzz --cases N``).
 
-An in-process :class:`~autopilot.app.AutopilotApp` (its simulator endpoint replaced by a socket-free
-fake, no ground socket) is fed frames through the same datagram parser as the Zenoh and UDP links
-and dispatched exactly as :meth:`AutopilotApp.run_once` does. Each case is one of: random bytes,
-bit flips of valid frames, correctly framed messages with NaN / inf / huge / negative / extreme
-fields or wrong target ids, invalid mission uploads (bad items, out-of-order and duplicated items
-with one missing), valid shuffled uploads (checked against a model of the protocol) and valid
-parameter sets. After every case it checks that no exception escaped, that an invalid input left
-the mission items, the mission in force and the parameters (values, change count, persisted file)
-unchanged, and that the controller still steps with finite thrust within its limit; handling time
-per frame is histogrammed (the control loop shares the thread). tests/test_fuzz.py drives the same
-harness from hypothesis; docs/fuzzing.md records a run.
+An in-process :class:`~autopilot.app.AutopilotApp` whose simulator and ground links are the real
+:class:`~depthpilot.link.MavEndpoint` class over an in-memory transport (injected, nothing
+patched) is fed datagrams and runs its own :meth:`AutopilotApp.run_once` dispatch. Each case is
+one of: random bytes, bit flips of valid frames, correctly framed messages with NaN / inf / huge /
+negative / extreme fields or wrong target ids, invalid mission uploads (bad items, out-of-order
+and duplicated items with one missing), valid shuffled uploads (checked against a model of the
+protocol) and valid parameter sets. After every case it checks that no exception escaped, that
+an invalid input left the mission items, the mission in force and the parameters (values, change
+count, persisted file) unchanged, and that a good HIL_SENSOR still gets a lockstep answer with a
+finite thrust within the thrust limit; handling time per frame is histogrammed (the control loop
+shares the thread). tests/test_fuzz.py drives the same harness from hypothesis; docs/fuzzing.md
+records a run.
 """
 
 from __future__ import annotations
@@ -19,33 +20,39 @@ import argparse
 import json
 import math
 import random
-import struct
 import sys
 import tempfile
 import time
 import traceback
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-from unittest import mock
 
-import autopilot.app as app_module
 from autopilot.app import AutopilotApp, AutopilotOptions
 from autopilot.config import AutopilotConfig
-from autopilot.mission_items import MissionItem, home_item, speed_item, surface_item, waypoint_item
 from autopilot.params import PARAMS, ParamKind, ParamSpec
 from autopilot.supervisor import Mode
-from depthpilot.link import mavlink
-from depthpilot.wire import AUTOPILOT_COMPID, HIL_SENSOR_ABS_PRESSURE, pressure_pa_to_wire_hpa
-from depthpilot.zenoh_link import _parser
+from depthpilot.dialect import encoder, mavlink
+from depthpilot.frames import FrameParser
+from depthpilot.link import MavEndpoint, MemoryTransport
+from depthpilot.missions import MissionItem, home_item, speed_item, surface_item, waypoint_item
+from depthpilot.wire import (
+    AUTOPILOT_COMPID,
+    GROUND_COMPID,
+    GROUND_SYSID,
+    HEAVE_CHANNEL,
+    HIL_SENSOR_ABS_PRESSURE,
+    SITL_COMPID,
+    float32,
+    pressure_pa_to_wire_hpa,
+    usec_to_s,
+)
 
 SYSID = 1
 COMPID = AUTOPILOT_COMPID
-GCS = (255, 190)
-OTHER_GCS = (254, 191)
-G = 9.80665
+GCS = (GROUND_SYSID, GROUND_COMPID)
+OTHER_GCS = (GROUND_SYSID - 1, GROUND_COMPID + 1)
 F32_MAX = 3.4028234663852886e38
 FLOATS = (math.nan, math.inf, -math.inf, 0.0, -0.0, 1e-45, -1e-45, 1.0, -1.0, 0.5, 2.0, 1e10, -1e10,
           F32_MAX, -F32_MAX, 1e38, -1e38, 2.0**31, -(2.0**31), 65535.0, 1e-38)
@@ -70,34 +77,6 @@ Frame = tuple[str, bytes]
 """(link, packed bytes): link is "gcs" or "sim"."""
 
 
-def _f32(value: float) -> float:
-    return float(struct.unpack("<f", struct.pack("<f", value))[0])
-
-
-class _NullLink:
-    """A link that packs what it is given (as a real one would) and drops it."""
-
-    bad_frames = 0
-    signing_rejects = 0
-
-    def __init__(self, url: str = "null", *, sysid: int = SYSID, compid: int = COMPID, **_: Any) -> None:
-        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
-        self.sent = 0
-
-    def send(self, msg: Any) -> None:
-        msg.pack(self.mav)
-        self.sent += 1
-
-    def wait(self, timeout_s: float, *, spin_s: float = 0.0) -> bool:
-        return False
-
-    def poll(self) -> Iterator[Any]:
-        return iter(())
-
-    def close(self) -> None:
-        pass
-
-
 def initial_items() -> tuple[MissionItem, ...]:
     """The mission installed before fuzzing: home, speed, three waypoints, surface."""
     return (home_item(), speed_item(1, 0.5), waypoint_item(2, 2.0, 5.0), waypoint_item(3, 5.0, 5.0),
@@ -105,21 +84,21 @@ def initial_items() -> tuple[MissionItem, ...]:
 
 
 class Harness:
-    """One socket-free autopilot, a GCS encoder and the parsers of its two links."""
+    """One autopilot on in-memory links, a GCS encoder and a simulator encoder."""
 
     def __init__(self, workdir: Path) -> None:
         self.persist = workdir / "params.json"
         self.persist.write_text(json.dumps({"version": 1, "params": INITIAL_PARAMS}))
-        options = AutopilotOptions(sim_url="fake:", sysid=SYSID, params_file=self.persist)
-        with mock.patch.object(app_module, "MavEndpoint", _NullLink):
-            self.app = AutopilotApp(AutopilotConfig(), options)
-        self.link = _NullLink()
-        self.app.links.append(self.link)  # telemetry and replies are packed, as on a real link
-        self.gcs = mavlink.MAVLink(None, srcSystem=GCS[0], srcComponent=GCS[1])
-        self.other = mavlink.MAVLink(None, srcSystem=OTHER_GCS[0], srcComponent=OTHER_GCS[1])
-        self.sim = mavlink.MAVLink(None, srcSystem=SYSID, srcComponent=mavlink.MAV_COMP_ID_USER1 + 100)
-        self.gcs_parser = _parser()
-        self.sim_parser = _parser()
+        options = AutopilotOptions(sim_url="memory", sysid=SYSID, params_file=self.persist)
+        self.sim_transport = MemoryTransport(keep=8)
+        self.gcs_transport = MemoryTransport()
+        self.sim_link = MavEndpoint(self.sim_transport, sysid=SYSID, compid=COMPID)
+        self.link = MavEndpoint(self.gcs_transport, sysid=SYSID, compid=COMPID)
+        self.app = AutopilotApp(AutopilotConfig(), options, sim_link=self.sim_link, ground_links=[self.link])
+        self.gcs = encoder(*GCS)
+        self.other = encoder(*OTHER_GCS)
+        self.sim = encoder(SYSID, SITL_COMPID)
+        self._answers = FrameParser(encoder(0, 0))
         self.t_usec = 0
         self.handle_ns: list[int] = []
         """Per-frame handling time since the last :meth:`take_times`."""
@@ -145,7 +124,7 @@ class Harness:
 
     def good_pressure_pa(self, depth_m: float = 2.0) -> float:
         est = self.app.config.estimator
-        return est.atmospheric_pa + est.water_density_kg_m3 * G * depth_m
+        return est.atmospheric_pa + est.water_density_kg_m3 * est.gravity_m_s2 * depth_m
 
     def good_hil(self) -> Any:
         self.t_usec += self.app.period_usec
@@ -153,26 +132,20 @@ class Harness:
         return self.sim.hil_sensor_encode(self.t_usec, 0, 0, 0, 0, 0, 0, 0, 0, 0, hpa, 0, 0, 15.0,
                                           HIL_SENSOR_ABS_PRESSURE, 0)
 
-    # -- input, as AutopilotApp.run_once handles it ------------------------------------------------
+    # -- input, through the app's own links and dispatch ----------------------------------------------
 
     def feed(self, frame: Frame) -> int:
-        """Parse and dispatch one datagram; return how many messages it held."""
+        """Deliver one datagram on its link and run one :meth:`AutopilotApp.run_once`; return how
+        many valid messages the link parsed from it."""
         link, data = frame
-        app = self.app
+        endpoint, transport = ((self.sim_link, self.sim_transport) if link == "sim"
+                               else (self.link, self.gcs_transport))
+        before = endpoint.frames_in
+        transport.inject(data)
         start = time.perf_counter_ns()
-        if link == "sim":
-            msgs = self.sim_parser.parse(data)
-            for msg in msgs:
-                app._on_sim_message(msg)
-        else:
-            msgs = self.gcs_parser.parse(data)
-            for msg in msgs:
-                app.on_gcs_message(self.link, msg)
-            if app._mission_link is not None:
-                for reply in app.missions.tick(time.monotonic()):
-                    app._mission_link.send(reply)
+        self.app.run_once(0.0)
         self.handle_ns.append(time.perf_counter_ns() - start)
-        return len(msgs)
+        return endpoint.frames_in - before
 
     def feed_all(self, frames: Sequence[Frame]) -> int:
         return sum(self.feed(f) for f in frames)
@@ -196,15 +169,20 @@ class Harness:
                 self.persist.read_bytes())
 
     def check_step(self) -> float:
-        """One control step with a good pressure: the thrust must be finite and within its limits."""
-        self.t_usec += self.app.period_usec
-        core = self.app.core
-        step = core.step(self.t_usec / 1e6, self.good_pressure_pa())
-        cfg = core.config
-        bound = max(cfg.model.thrust_limit_n, cfg.failsafe.surface_thrust_n) * (1 + 1e-9)
-        if not (math.isfinite(step.thrust_n) and abs(step.thrust_n) <= bound):
-            raise AssertionError(f"bad thrust {step.thrust_n} (limit {bound}) in mode {step.mode}")
-        return step.thrust_n
+        """A good HIL_SENSOR on the simulator link: its HIL_ACTUATOR_CONTROLS answer must echo the
+        time and carry a finite thrust within the thrust limit (failsafes included)."""
+        self.feed(self.frame_sim(self.good_hil()))
+        answers = [m for data in self.sim_transport.sent for m in self._answers.parse(data)
+                   if m.get_type() == "HIL_ACTUATOR_CONTROLS" and m.time_usec == self.t_usec]
+        if not answers:
+            raise AssertionError(f"no lockstep answer to time_usec {self.t_usec}")
+        cfg = self.app.core.config
+        thrust = answers[-1].controls[HEAVE_CHANNEL] * cfg.model.full_thrust_n
+        bound = float32(cfg.model.thrust_limit_n / cfg.model.full_thrust_n) * cfg.model.full_thrust_n
+        if not (math.isfinite(thrust) and abs(thrust) <= bound * (1 + 1e-6)):
+            raise AssertionError(f"bad thrust {thrust} (limit {bound}) in mode {self.app.core.mode} "
+                                 f"at {usec_to_s(self.t_usec):.2f} s")
+        return thrust
 
     def take_times(self) -> list[int]:
         times, self.handle_ns = self.handle_ns, []
@@ -248,7 +226,7 @@ def is_invalid_param_value(spec: ParamSpec, value: float) -> bool:
     if not math.isfinite(value):
         return True
     if spec.kind is ParamKind.FLOAT:
-        return not _f32(spec.min_value) <= _f32(value) <= _f32(spec.max_value)
+        return not float32(spec.min_value) <= float32(value) <= float32(spec.max_value)
     code = round(value)
     if spec.kind is ParamKind.ENUM:
         return code not in {c for c, _ in spec.choices}
@@ -292,7 +270,7 @@ class Generator:
             return self.rng.choice(FLOATS)
         if r < 0.75:
             return self.rng.uniform(-100.0, 100.0)
-        return _f32(self.rng.uniform(-1.0, 1.0) * 10.0 ** self.rng.randint(-40, 38))
+        return float32(self.rng.uniform(-1.0, 1.0) * 10.0 ** self.rng.randint(-40, 38))
 
     def i(self, ftype: str) -> int:
         lo, hi = INT_RANGES[ftype]
@@ -550,7 +528,7 @@ def run_case(h: Harness, case: Case) -> int:
     if case.param is not None:
         name, value = case.param
         got = h.app.params.get(name)
-        if after != before and _f32(got) != _f32(round(value) if SPECS[name].kind is not ParamKind.FLOAT
+        if after != before and float32(got) != float32(round(value) if SPECS[name].kind is not ParamKind.FLOAT
                                                  else value):
             raise CaseFailureError(f"{case.kind}: {name} = {got}, set {value}")
     return parsed
@@ -652,7 +630,7 @@ def _record(summary: Summary, index: int, case: Case, text: str) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m ground.fuzz", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m lab.fuzz", description=__doc__.split("\n")[0])
     parser.add_argument("--cases", type=int, default=100_000, help="number of generated cases")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--progress", type=int, default=100_000, help="progress line every N cases (0: none)")
@@ -671,13 +649,6 @@ def main(argv: Sequence[str] | None = None) -> int:
                       "wall_s": round(wall_s, 1), "seed": args.seed, "sim_extremes": args.sim_extremes,
                       "kinds": summary.kinds}))
     return 1 if summary.exceptions or summary.invalid_changed_state or summary.step_failures else 0
-
-
-@contextmanager
-def harness() -> Iterator[Harness]:
-    """A :class:`Harness` in a temporary directory."""
-    with tempfile.TemporaryDirectory(prefix="depthpilot-fuzz-") as tmp:
-        yield Harness(Path(tmp))
 
 
 if __name__ == "__main__":

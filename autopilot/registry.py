@@ -1,0 +1,316 @@
+"""The one registry of depth controllers and estimators: a row each, everything else derived.
+
+A row names the kind (its CLI choice, ``CTRL_TYPE`` / ``EST_TYPE`` value and TOML section), its
+class, its params dataclass (the config section; fields marked with :func:`~autopilot.tunable.tunable`
+become MAVLink parameters with the row's prefix) and, for controllers, its telemetry internals.
+From the rows come:
+
+* :data:`ControllerKind` / :data:`EstimatorKind`, the Enums configs and CLIs validate against
+  (an unknown name raises with the known ones listed);
+* the config sections: :func:`autopilot_config_class` adds one field per controller to the
+  autopilot config (``[autopilot.smc]``...), :data:`EstimatorConfig` one per estimator section
+  (``[autopilot.estimator.eso]``);
+* :func:`make_controller` / :func:`make_estimator`, the parameter table (:mod:`autopilot.params`),
+  the ``ctrl`` telemetry internals and their labels in ``depthpilot/kinds.json``, the CLI choices
+  and the generated docs tables.
+
+Adding a controller: its module (class, params dataclass, ``INTERNALS``), its tests, one row in
+:data:`CONTROLLERS`, then ``python -m autopilot.registry --write`` to refresh the generated files
+(``depthpilot/kinds.json``, docs/parameters.md, the internals table in docs/protocol.md);
+``tests/test_registry.py`` fails until they are fresh.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import enum
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from autopilot.control.asmc import INTERNALS as ASMC_INTERNALS
+from autopilot.control.asmc import AdaptiveSlidingModeController, AsmcParams
+from autopilot.control.base import DepthController, ModelParams
+from autopilot.control.pid import INTERNALS as PID_INTERNALS
+from autopilot.control.pid import PidCascadeController, PidParams
+from autopilot.control.smc import INTERNALS as SMC_INTERNALS
+from autopilot.control.smc import SlidingModeController, SmcParams
+from autopilot.control.sta import INTERNALS as STA_INTERNALS
+from autopilot.control.sta import StaParams, SuperTwistingController
+from autopilot.estimator import (
+    DepthEstimator,
+    EsoParams,
+    EstimatorParams,
+    ExtendedStateObserver,
+    FiniteDifferenceEstimator,
+    KalmanDepthEstimator,
+)
+from depthpilot.config import ConfigError
+from depthpilot.debug_arrays import INTERNAL_SLOTS
+from depthpilot.kinds import Internal, KindInfo, kinds_document
+
+
+class RegistryError(ConfigError):
+    """An unknown controller or estimator kind (the message lists the known ones)."""
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class ControllerSpec:
+    """One depth controller."""
+
+    name: str
+    """Kind name: CLI choice, CTRL_TYPE value name, TOML section ``[autopilot.<name>]``."""
+    summary: str
+    """What it does in operation, one line (CLI help, docs)."""
+    cls: Callable[[Any, ModelParams], DepthController]
+    """``cls(params, model)`` builds it."""
+    params: type
+    """Its params dataclass: the config section; ``tunable`` fields become parameters."""
+    param_prefix: str
+    """MAVLink parameter prefix (``SMC`` -> ``SMC_K``)."""
+    internals: tuple[Internal, ...]
+    """What ``ControlOutput.internals`` holds, in order (telemetry slots internal_0...)."""
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class EstimatorSpec:
+    """One depth estimator."""
+
+    name: str
+    summary: str
+    build: Callable[[EstimatorParams, Any, ModelParams], DepthEstimator]
+    """``build(shared params, section or None, nominal model)``."""
+    section: type | None = None
+    """Its own params dataclass (TOML ``[autopilot.estimator.<name>]``), if it has one."""
+    param_prefix: str = ""
+
+
+CONTROLLERS: tuple[ControllerSpec, ...] = (
+    ControllerSpec(name="smc", summary="boundary-layer sliding-mode control, eqs. (2)-(7)",
+                   cls=SlidingModeController, params=SmcParams, param_prefix="SMC",
+                   internals=SMC_INTERNALS),
+    ControllerSpec(name="asmc", summary="the paper's adaptive sliding-mode control, eqs. (9)-(17)",
+                   cls=AdaptiveSlidingModeController, params=AsmcParams, param_prefix="ASMC",
+                   internals=ASMC_INTERNALS),
+    ControllerSpec(name="pid", summary="ArduSub-style cascade: depth P, heave-rate PID",
+                   cls=PidCascadeController, params=PidParams, param_prefix="PID",
+                   internals=PID_INTERNALS),
+    ControllerSpec(name="sta", summary="super-twisting sliding mode: continuous thrust, integral perturbation "
+                   "estimate (Levant)", cls=SuperTwistingController, params=StaParams, param_prefix="STA",
+                   internals=STA_INTERNALS),
+)
+"""Every controller; a kind's code (CTRL_TYPE, telemetry) is its position here."""
+
+ESTIMATORS: tuple[EstimatorSpec, ...] = (
+    EstimatorSpec(name="kalman", summary="Kalman filter on [z, z', z''] (filterpy), gated",
+                  build=lambda p, s, m: KalmanDepthEstimator(p)),
+    EstimatorSpec(name="none", summary="finite differences of the pressure depth (no filtering)",
+                  build=lambda p, s, m: FiniteDifferenceEstimator(p)),
+    EstimatorSpec(name="eso", summary="extended state observer driven by the commanded thrust",
+                  build=lambda p, s, m: ExtendedStateObserver(p, s, m), section=EsoParams,
+                  param_prefix="ESO"),
+)
+"""Every estimator; a kind's code (EST_TYPE, telemetry) is its position here."""
+
+
+def _check_rows() -> None:
+    for group in (CONTROLLERS, ESTIMATORS):
+        names = [row.name for row in group]
+        if len(set(names)) != len(names) or not all(n.isidentifier() and n.islower() for n in names):
+            raise RuntimeError(f"registry names must be distinct lower-case identifiers: {names}")
+    for spec in CONTROLLERS:
+        if len(spec.internals) > INTERNAL_SLOTS:
+            raise RuntimeError(f"{spec.name}: {len(spec.internals)} internals, the ctrl array has "
+                               f"{INTERNAL_SLOTS} slots")
+
+
+_check_rows()
+
+if TYPE_CHECKING:
+    class ControllerKind(enum.Enum):
+        """Which depth controller runs (members generated from :data:`CONTROLLERS`)."""
+
+    class EstimatorKind(enum.Enum):
+        """Which estimator runs (members generated from :data:`ESTIMATORS`)."""
+
+    class EstimatorConfig(EstimatorParams):
+        """Estimator settings: shared ones, ``kind`` and one section per estimator that has one.
+
+        (The type checker's view; the class is generated below. Copy with
+        :func:`depthpilot.config.evolve`.)
+        """
+
+        kind: EstimatorKind
+
+        def __init__(self, **fields: Any) -> None: ...
+
+        def __getattr__(self, name: str) -> Any: ...
+else:
+    ControllerKind = enum.Enum("ControllerKind", [(s.name.upper(), s.name) for s in CONTROLLERS],
+                               module=__name__, qualname="ControllerKind")
+    ControllerKind.__doc__ = "Which depth controller runs (members generated from CONTROLLERS)."
+    EstimatorKind = enum.Enum("EstimatorKind", [(s.name.upper(), s.name) for s in ESTIMATORS],
+                              module=__name__, qualname="EstimatorKind")
+    EstimatorKind.__doc__ = "Which estimator runs (members generated from ESTIMATORS)."
+    EstimatorConfig = dataclasses.make_dataclass(
+        "EstimatorConfig",
+        [("kind", EstimatorKind, dataclasses.field(default=EstimatorKind(ESTIMATORS[0].name))),
+         *((s.name, s.section, dataclasses.field(default_factory=s.section))
+           for s in ESTIMATORS if s.section is not None)],
+        bases=(EstimatorParams,), frozen=True, kw_only=True, slots=True)
+    EstimatorConfig.__module__ = __name__  # for pickling (make_dataclass has no module= before 3.12)
+    EstimatorConfig.__doc__ = ("Estimator settings: the shared ones, ``kind`` and one section per "
+                               "estimator that has one (generated from ESTIMATORS).")
+
+
+DEFAULT_CONTROLLER = ControllerKind("asmc")
+
+
+def autopilot_config_class(base: type) -> type:
+    """``base`` plus one field per controller, ``<name>: <params>`` with its defaults."""
+    cls = dataclasses.make_dataclass(
+        "AutopilotConfig",
+        [(s.name, s.params, dataclasses.field(default_factory=s.params)) for s in CONTROLLERS],
+        bases=(base,), frozen=True, kw_only=True, slots=True)
+    cls.__module__ = base.__module__  # pickled by name, as AutopilotConfig of base's module
+    return cls
+
+
+def _known(group: Sequence[ControllerSpec] | Sequence[EstimatorSpec]) -> str:
+    return ", ".join(row.name for row in group)
+
+
+def controller_spec(kind: ControllerKind | str) -> ControllerSpec:
+    """The row of controller ``kind``; :class:`RegistryError` naming the known kinds otherwise."""
+    name = kind.value if isinstance(kind, enum.Enum) else kind
+    for spec in CONTROLLERS:
+        if spec.name == name:
+            return spec
+    raise RegistryError(f"unknown controller {name!r}; known: {_known(CONTROLLERS)}")
+
+
+def estimator_spec(kind: EstimatorKind | str) -> EstimatorSpec:
+    """The row of estimator ``kind``; :class:`RegistryError` naming the known kinds otherwise."""
+    name = kind.value if isinstance(kind, enum.Enum) else kind
+    for spec in ESTIMATORS:
+        if spec.name == name:
+            return spec
+    raise RegistryError(f"unknown estimator {name!r}; known: {_known(ESTIMATORS)}")
+
+
+def controller_code(kind: ControllerKind) -> int:
+    """The wire code of ``kind`` (its CTRL_TYPE value)."""
+    return CONTROLLERS.index(controller_spec(kind))
+
+
+def estimator_code(kind: EstimatorKind) -> int:
+    """The wire code of ``kind`` (its EST_TYPE value)."""
+    return ESTIMATORS.index(estimator_spec(kind))
+
+
+def make_controller(kind: ControllerKind, config: Any) -> DepthController:
+    """Controller ``kind`` with its section of ``config`` (an autopilot config) and its model."""
+    spec = controller_spec(kind)
+    return spec.cls(getattr(config, spec.name), config.model)
+
+
+def make_estimator(params: EstimatorParams, model: ModelParams) -> DepthEstimator:
+    """The estimator ``params.kind`` names (``params`` an :data:`EstimatorConfig`; plain shared
+    :class:`EstimatorParams` build the Kalman filter), with the nominal ``model`` for input-aware ones."""
+    kind = getattr(params, "kind", None)
+    spec = estimator_spec(kind if kind is not None else "kalman")
+    section = None
+    if spec.section is not None:
+        section = getattr(params, spec.name, None) or spec.section()
+    return spec.build(params, section, model)
+
+
+def controller_choices() -> list[str]:
+    """Kind names for a CLI's ``choices``."""
+    return [spec.name for spec in CONTROLLERS]
+
+
+def estimator_choices() -> list[str]:
+    return [spec.name for spec in ESTIMATORS]
+
+
+def kind_infos() -> tuple[tuple[KindInfo, ...], tuple[KindInfo, ...]]:
+    """(controllers, estimators) as the wire contract publishes them (``depthpilot/kinds.json``)."""
+    return (tuple(KindInfo(code=i, name=s.name, summary=s.summary, internals=s.internals)
+                  for i, s in enumerate(CONTROLLERS)),
+            tuple(KindInfo(code=i, name=s.name, summary=s.summary) for i, s in enumerate(ESTIMATORS)))
+
+
+# -- generated files --------------------------------------------------------------------------------
+
+ROOT = Path(__file__).resolve().parent.parent
+KINDS_PATH = ROOT / "depthpilot" / "kinds.json"
+PARAMETERS_DOC = ROOT / "docs" / "parameters.md"
+PROTOCOL_DOC = ROOT / "docs" / "protocol.md"
+INTERNALS_BEGIN = "<!-- internals: generated by python -m autopilot.registry --write -->"
+INTERNALS_END = "<!-- end internals -->"
+TABLE_BEGIN = "<!-- parameters: generated by python -m autopilot.registry --write -->"
+TABLE_END = "<!-- end parameters -->"
+
+
+def internals_table() -> str:
+    """The per-kind table of the 'ctrl' internal slots (docs/protocol.md)."""
+    lines = ["| controller (code) | slot | name | unit | meaning |", "|---|---|---|---|---|"]
+    for code, spec in enumerate(CONTROLLERS):
+        for i, internal in enumerate(spec.internals):
+            lines.append(f"| {spec.name} ({code}) | internal_{i} | `{internal.name}` | {internal.unit} | "
+                         f"{internal.meaning.replace('|', '/')} |")
+    return "\n".join(lines) + "\n"
+
+
+def _splice(text: str, begin: str, end: str, body: str, path: Path) -> str:
+    try:
+        head, rest = text.split(begin, 1)
+        _, tail = rest.split(end, 1)
+    except ValueError:
+        raise RuntimeError(f"{path}: markers {begin!r} ... {end!r} not found") from None
+    return f"{head}{begin}\n{body}{end}{tail}"
+
+
+def generated_files() -> dict[Path, str]:
+    """Every file the registry generates, with its expected content."""
+    from autopilot.params import markdown_table
+
+    controllers, estimators = kind_infos()
+    return {
+        KINDS_PATH: kinds_document(controllers, estimators),
+        PARAMETERS_DOC: _splice(PARAMETERS_DOC.read_text(), TABLE_BEGIN, TABLE_END, markdown_table(),
+                                PARAMETERS_DOC),
+        PROTOCOL_DOC: _splice(PROTOCOL_DOC.read_text(), INTERNALS_BEGIN, INTERNALS_END, internals_table(),
+                              PROTOCOL_DOC),
+    }
+
+
+def stale_files() -> list[Path]:
+    """Generated files whose content differs from what the registry generates."""
+    return [path for path, text in generated_files().items()
+            if not path.exists() or path.read_text() != text]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m autopilot.registry",
+                                     description="Check or rewrite the files generated from the registry.")
+    parser.add_argument("--write", action="store_true", help="rewrite the stale files")
+    args = parser.parse_args(argv)
+    stale = stale_files()
+    if args.write:
+        for path, text in generated_files().items():
+            if path in stale:
+                path.write_text(text)
+                print(f"wrote {path.relative_to(ROOT)}")
+        return 0
+    for path in stale:
+        print(f"stale: {path.relative_to(ROOT)} (run python -m autopilot.registry --write)")
+    return 1 if stale else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
