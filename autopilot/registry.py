@@ -29,7 +29,7 @@ import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from autopilot.control.asmc import INTERNALS as ASMC_INTERNALS
 from autopilot.control.asmc import AdaptiveSlidingModeController, AsmcParams
@@ -179,26 +179,25 @@ def autopilot_config_class(base: type) -> type:
     return cls
 
 
-def _known(group: Sequence[ControllerSpec] | Sequence[EstimatorSpec]) -> str:
-    return ", ".join(row.name for row in group)
+Row = TypeVar("Row", ControllerSpec, EstimatorSpec)
+
+
+def _row(group: Sequence[Row], kind: enum.Enum | str, what: str) -> Row:
+    name = kind.value if isinstance(kind, enum.Enum) else kind
+    for row in group:
+        if row.name == name:
+            return row
+    raise RegistryError(f"unknown {what} {name!r}; known: {', '.join(row.name for row in group)}")
 
 
 def controller_spec(kind: ControllerKind | str) -> ControllerSpec:
     """The row of controller ``kind``; :class:`RegistryError` naming the known kinds otherwise."""
-    name = kind.value if isinstance(kind, enum.Enum) else kind
-    for spec in CONTROLLERS:
-        if spec.name == name:
-            return spec
-    raise RegistryError(f"unknown controller {name!r}; known: {_known(CONTROLLERS)}")
+    return _row(CONTROLLERS, kind, "controller")
 
 
 def estimator_spec(kind: EstimatorKind | str) -> EstimatorSpec:
     """The row of estimator ``kind``; :class:`RegistryError` naming the known kinds otherwise."""
-    name = kind.value if isinstance(kind, enum.Enum) else kind
-    for spec in ESTIMATORS:
-        if spec.name == name:
-            return spec
-    raise RegistryError(f"unknown estimator {name!r}; known: {_known(ESTIMATORS)}")
+    return _row(ESTIMATORS, kind, "estimator")
 
 
 def controller_code(kind: ControllerKind) -> int:

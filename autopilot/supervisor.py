@@ -183,6 +183,8 @@ class DepthAutopilot:
         self._next_waypoint = 0
         self._mission_complete = False
         self._flying: Mission | None = None
+        self._flown: DepthTrajectory | None = None
+        """The trajectory of the mission being flown (progress is tracked only while it is)."""
 
     # -- commands (validated now, applied at the next step) ---------------------------------
 
@@ -289,10 +291,13 @@ class DepthAutopilot:
     def _track_mission(self, time_s: float) -> None:
         """MISSION_ITEM_REACHED / MISSION_CURRENT bookkeeping and the 'mission complete' event."""
         # The mission being flown, not self.mission: a new upload during AUTO replaces the latter
-        # while the old trajectory is still flown (found by the fuzzer, docs/fuzzing.md).
-        if self.mode is not Mode.AUTO or self._flying is None or self._trajectory is None:
+        # while the old trajectory is still flown (found by the fuzzer, docs/fuzzing.md). And only
+        # while its trajectory is flown: the depth-limit failsafe replaces it by an ascent and
+        # stays in AUTO (its one waypoint must not be indexed as the mission's; fuzzer finding).
+        traj = self._trajectory
+        if self.mode is not Mode.AUTO or self._flying is None or traj is None or traj is not self._flown:
             return
-        mission, traj = self._flying, self._trajectory
+        mission = self._flying
         while self._next_waypoint < len(mission.waypoints) and time_s >= traj.reached_s(self._next_waypoint):
             self.reached.append(mission.seq_of(self._next_waypoint))
             self._next_waypoint += 1
@@ -351,6 +356,7 @@ class DepthAutopilot:
             self._events.append(Event(Severity.WARNING, f"mission refused: {exc}"[:50]))
             return
         self._flying = m
+        self._flown = self._trajectory
         self._next_waypoint = 0
         self._mission_complete = False
         self.mission_seq = m.seq_of(0)

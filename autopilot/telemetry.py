@@ -18,11 +18,15 @@ from depthpilot.config import require
 from depthpilot.debug_arrays import CTRL, INTERNAL_SLOTS
 from depthpilot.dialect import mavlink
 from depthpilot.wire import (
+    ACTUATOR_ACTIVE,
     ACTUATOR_OUTPUTS,
     AUTOPILOT_TYPE,
+    UINT16_MAX,
+    UNKNOWN_CURRENT,
     USEC_PER_S,
     VEHICLE_TYPE,
     base_mode,
+    packable,
     pressure_pa_to_wire_hpa,
     system_status,
     temperature_c_to_cdeg,
@@ -76,8 +80,8 @@ def sys_status(mav: mavlink.MAVLink, mode: Mode, failsafe: Failsafe, errors_comm
         health &= ~mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
     if Failsafe.DEPTH_LIMIT in failsafe:
         health &= ~mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-    return mav.sys_status_encode(_SENSORS, enabled, health, 0, 0, -1, -1, 0, min(errors_comm, 65535),
-                                 0, min(signing_rejects, 65535), 0, 0)
+    return mav.sys_status_encode(_SENSORS, enabled, health, 0, 0, UNKNOWN_CURRENT, UNKNOWN_CURRENT, 0,
+                                 min(errors_comm, UINT16_MAX), 0, min(signing_rejects, UINT16_MAX), 0, 0)
 
 
 STREAM_IDS = {
@@ -96,7 +100,11 @@ class TelemetryScheduler:
     """Decides which streams are due at simulated ``time_usec`` and builds their messages.
 
     Each stream has its own interval (us of simulated time); :meth:`set_interval` implements
-    MAV_CMD_SET_MESSAGE_INTERVAL (-1 disables, 0 restores the default).
+    MAV_CMD_SET_MESSAGE_INTERVAL (-1 disables, 0 restores the default). A stream is sent at the
+    first control step at or after each multiple of its interval, so its phase is fixed in
+    simulated time whatever happened before (a rate change, a skipped step, a simulator restart):
+    the 'ctrl' rows keep landing on the simulator's ground-truth times (also multiples of its
+    interval), which is what log analysis joins on.
     """
 
     def __init__(self, mav: mavlink.MAVLink, rates: TelemetryRates, full_thrust_n: float) -> None:
@@ -149,7 +157,7 @@ class TelemetryScheduler:
         interval = self._interval[msg_id]
         if interval < 0 or time_usec < self._next.get(msg_id, 0):
             return False
-        self._next[msg_id] = time_usec + interval
+        self._next[msg_id] = (time_usec // interval + 1) * interval
         return True
 
     def _kind_codes(self, step: AutopilotStep) -> tuple[float, float]:
@@ -186,19 +194,19 @@ class TelemetryScheduler:
         if self._due(ids["MISSION_CURRENT"], time_usec):
             out.append(mav.mission_current_encode(mission_seq))
         if self._due(ids["LOCAL_POSITION_NED"], time_usec) and est is not None:
-            out.append(mav.local_position_ned_encode(ms, 0.0, 0.0, est.depth_m, 0.0, 0.0,
-                                                     est.heave_rate_m_s))
+            out.append(mav.local_position_ned_encode(ms, 0.0, 0.0, packable(est.depth_m), 0.0, 0.0,
+                                                     packable(est.heave_rate_m_s)))
         if self._due(ids["SCALED_PRESSURE"], time_usec) and pressure_pa is not None:
             out.append(mav.scaled_pressure_encode(ms, pressure_pa_to_wire_hpa(pressure_pa), 0.0,
                                                   temperature_c_to_cdeg(temperature_c)))
         if self._due(ids["POSITION_TARGET_LOCAL_NED"], time_usec) and ref is not None:
             out.append(mav.position_target_local_ned_encode(
-                ms, mavlink.MAV_FRAME_LOCAL_NED, _TARGET_MASK, 0.0, 0.0, ref.depth_m, 0.0, 0.0,
-                ref.rate_m_s, 0.0, 0.0, ref.accel_m_s2, 0.0, 0.0))
+                ms, mavlink.MAV_FRAME_LOCAL_NED, _TARGET_MASK, 0.0, 0.0, packable(ref.depth_m), 0.0, 0.0,
+                packable(ref.rate_m_s), 0.0, 0.0, packable(ref.accel_m_s2), 0.0, 0.0))
         if self._due(ids["ACTUATOR_OUTPUT_STATUS"], time_usec):
             actuators = [thrust_n_to_wire_control(step.thrust_n, self.full_thrust_n),
                          *([0.0] * (ACTUATOR_OUTPUTS - 1))]
-            out.append(mav.actuator_output_status_encode(time_usec, 1, actuators))
+            out.append(mav.actuator_output_status_encode(time_usec, ACTUATOR_ACTIVE, actuators))
         if self._due(ids["DEBUG_FLOAT_ARRAY"], time_usec):
             out.append(mav.debug_float_array_encode(time_usec, CTRL.wire_name, CTRL.array_id,
                                                     CTRL.encode_row(self.ctrl_row(step))))

@@ -2,7 +2,8 @@
 
 A :class:`ArrayLayout` is a name, an array id and a tuple of field names; :meth:`~ArrayLayout.encode`
 and :meth:`~ArrayLayout.decode` are generated from the tuple, so no code builds an array by
-position. Values travel as float32; unused trailing slots are 0. A layout is identified by
+position. Values travel as float32 (beyond its range as +-inf, never an error); unused
+trailing slots are 0. A layout is identified by
 (name, array_id): a changed layout gets a new id, and readers keep decoding the old ones.
 
 The 'ctrl' layout has a ``controller`` field (the controller kind's code, see
@@ -18,6 +19,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from depthpilot.dialect import MAX_PAYLOAD_FLOATS
+from depthpilot.wire import packable
 
 
 @dataclass(frozen=True)
@@ -50,13 +52,14 @@ class ArrayLayout:
         extra = set(values) - set(self.fields)
         if missing or extra:
             raise ValueError(f"layout {self.name}: missing {sorted(missing)}, unknown {sorted(extra)}")
-        return [float(values[f]) for f in self.fields] + [0.0] * (MAX_PAYLOAD_FLOATS - len(self.fields))
+        padding = [0.0] * (MAX_PAYLOAD_FLOATS - len(self.fields))
+        return [packable(float(values[f])) for f in self.fields] + padding
 
     def encode_row(self, row: Sequence[float]) -> list[float]:
         """``data`` from values already in field order (the hot path)."""
         if len(row) != len(self.fields):
             raise ValueError(f"layout {self.name}: {len(row)} values for {len(self.fields)} fields")
-        return [*row, *([0.0] * (MAX_PAYLOAD_FLOATS - len(row)))]
+        return [*map(packable, row), *([0.0] * (MAX_PAYLOAD_FLOATS - len(row)))]
 
     def decode(self, data: Sequence[float]) -> dict[str, float]:
         """Field name -> value of a received ``data`` (missing trailing values as NaN)."""

@@ -15,7 +15,14 @@ from typing import Any, NamedTuple
 from depthpilot.dialect import encoder, mavlink
 
 MAGIC_V2, MAGIC_V1 = 0xFD, 0xFE
-_HEADER_V2, _HEADER_V1 = 10, 6
+"""First byte of a MAVLink 2 / MAVLink 1 frame."""
+HEADER_V2, HEADER_V1 = 10, 6
+"""Header bytes (magic included) before the payload."""
+CRC_LEN = 2
+SIGNATURE_LEN = 13
+"""Bytes appended to a signed MAVLink 2 frame."""
+INCOMPAT_SIGNED = 0x01
+"""MAVLink 2 incompat_flags bit: the frame carries a signature."""
 
 
 class FrameHeader(NamedTuple):
@@ -29,9 +36,9 @@ class FrameHeader(NamedTuple):
 
 def frame_header(frame: bytes | bytearray | memoryview) -> FrameHeader | None:
     """Header fields of a raw MAVLink 2 or 1 frame (no CRC check), or None if it is not one."""
-    if len(frame) >= _HEADER_V2 and frame[0] == MAGIC_V2:
+    if len(frame) >= HEADER_V2 and frame[0] == MAGIC_V2:
         return FrameHeader(frame[5], frame[6], frame[4], frame[7] | frame[8] << 8 | frame[9] << 16)
-    if len(frame) >= _HEADER_V1 and frame[0] == MAGIC_V1:
+    if len(frame) >= HEADER_V1 and frame[0] == MAGIC_V1:
         return FrameHeader(frame[3], frame[4], frame[2], frame[5])
     return None
 
@@ -114,10 +121,12 @@ class FrameParser:
             self.bad_frames += 1  # a truncated frame at the end of the datagram
             self._reset_buffer()
         good = []
+        counter = self.counter
         for msg in msgs:
-            if msg.get_type() == "BAD_DATA" or msg.get_msgId() < 0:
+            if msg._type == "BAD_DATA" or msg._header.msgId < 0:
                 self.bad_frames += 1
                 continue
-            self.counter.add(msg.get_srcSystem(), msg.get_srcComponent(), msg.get_seq())
+            header = msg._header
+            counter.add(header.srcSystem, header.srcComponent, header.seq)
             good.append(msg)
         return good

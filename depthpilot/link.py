@@ -37,8 +37,11 @@ class Transport(Protocol):
     datagrams: bool
     """True if each :meth:`recv` returns one whole datagram (UDP, Zenoh), False for a stream."""
 
-    def send(self, data: bytes) -> None:
+    def send(self, data: bytes | bytearray) -> None:
         """Send one frame (errors of a vanished peer are swallowed by the transport)."""
+
+    def write(self, data: bytes | bytearray) -> None:
+        """The same as :meth:`send` (the file interface pymavlink's encoder writes to)."""
 
     def recv(self) -> bytes | None:
         """The next datagram or stream chunk available now, None if there is none."""
@@ -88,16 +91,21 @@ class MavutilTransport:
     def fileno(self) -> int:
         return int(self.conn.fd) if self.conn.fd is not None else int(self.conn.port.fileno())
 
-    def send(self, data: bytes) -> None:
-        with contextlib.suppress(OSError):
+    def send(self, data: bytes | bytearray) -> None:
+        try:  # noqa: SIM105 (try/except, not contextlib.suppress: the lockstep critical path)
             self.conn.write(data)
+        except OSError:
+            pass
+
+    write = send
+    """File interface, so an encoder writes frames straight to the socket."""
 
     def recv(self) -> bytes | None:
         try:
             data = self.conn.recv()
         except OSError:
             return None
-        return bytes(data) if data else None
+        return data or None
 
     def wait(self, timeout_s: float, *, spin_s: float = 0.0) -> bool:
         return wait_readable(self.fileno(), timeout_s, spin_s)
@@ -121,9 +129,11 @@ class MemoryTransport:
     def inject(self, data: bytes) -> None:
         self.inbox.append(bytes(data))
 
-    def send(self, data: bytes) -> None:
+    def send(self, data: bytes | bytearray) -> None:
         if self.keep:
             self.sent.append(bytes(data))
+
+    write = send
 
     def recv(self) -> bytes | None:
         return self.inbox.popleft() if self.inbox else None
@@ -145,7 +155,7 @@ class MavEndpoint:
     def __init__(self, transport: Transport, *, sysid: int, compid: int,
                  signing_key: bytes | None = None) -> None:
         self.transport = transport
-        self.mav: mavlink.MAVLink = encoder(sysid, compid, file=self)
+        self.mav: mavlink.MAVLink = encoder(sysid, compid, file=transport)
         self.parser = FrameParser(encoder(sysid, compid), datagrams=transport.datagrams)
         if signing_key is not None:
             from depthpilot.signing import enable_signing
@@ -166,10 +176,6 @@ class MavEndpoint:
     def signing_rejects(self) -> int:
         """Frames refused for a missing or bad signature (0 without a key)."""
         return int(self.parser.mav.signing.reject_count)
-
-    def write(self, buf: bytes | bytearray) -> None:
-        """File interface of the encoder: one packed frame out."""
-        self.transport.send(bytes(buf))
 
     def send(self, msg: Any) -> None:
         """Encode ``msg`` with this link's ids and sequence number, and send it."""

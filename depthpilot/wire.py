@@ -26,12 +26,23 @@ STANDARD_ATMOSPHERE_PA = 101_325.0
 _F32 = struct.Struct("<f")
 
 
+FLOAT32_MAX = 3.4028234663852886e38
+
+
 def float32(value: float) -> float:
     """``value`` rounded to the float32 the wire carries (+-inf beyond float32's range)."""
     try:
         return float(_F32.unpack(_F32.pack(value))[0])
     except OverflowError:
         return math.copysign(math.inf, value)
+
+
+def packable(value: float) -> float:
+    """``value`` for a float32 field: itself, or +-inf beyond float32's range (pymavlink would
+    raise on packing it). NaN passes. Cheap enough for every telemetry field."""
+    if -FLOAT32_MAX <= value <= FLOAT32_MAX or value != value:
+        return value
+    return math.copysign(math.inf, value)
 
 
 # --- units ---------------------------------------------------------------------------------------
@@ -236,6 +247,12 @@ ACTUATOR_CHANNELS = 16
 """HIL_ACTUATOR_CONTROLS.controls length."""
 ACTUATOR_OUTPUTS = 32
 """ACTUATOR_OUTPUT_STATUS.actuator length."""
+ACTUATOR_ACTIVE = 1 << HEAVE_CHANNEL
+"""ACTUATOR_OUTPUT_STATUS.active bitmask: only the heave thruster."""
+UNKNOWN_CURRENT = -1
+"""SYS_STATUS current_battery / battery_remaining: not measured."""
+UINT16_MAX = 0xFFFF
+"""Where SYS_STATUS error counters saturate."""
 
 HIL_SENSOR_ABS_PRESSURE = mavlink.HIL_SENSOR_UPDATED_ABS_PRESSURE
 HIL_SENSOR_TEMPERATURE = mavlink.HIL_SENSOR_UPDATED_TEMPERATURE

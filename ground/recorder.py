@@ -6,11 +6,14 @@ it in a live line); the result is returned as a :class:`RecordResult`.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from depthpilot.dialect import mavlink
+from depthpilot.frames import frame_header
 from depthpilot.wire import GROUND_COMPID, GROUND_SYSID
 from depthpilot.zenoh_link import ZenohGroundEndpoint, ZenohOptions, open_session
 from ground.tlog import TlogWriter
@@ -88,3 +91,45 @@ def record_tlog(options: ZenohOptions, path: Path, *, sysid: int | None, duratio
     c = writer.counter
     return RecordResult(frames=c.frames, rate_hz=c.frames / elapsed if elapsed else 0.0, lost=c.lost,
                         bad=writer.bad, duration_s=elapsed, longest_silence_s=longest)
+
+
+class RecordingError(RuntimeError):
+    """A background recording did not start or did not finish in time."""
+
+
+class BackgroundRecording:
+    """:func:`record_tlog` in a thread, for flights scripted from the same process.
+
+    :meth:`start` returns once subscribed. :meth:`finish` arms the stop: the recording ends right
+    after the next COMMAND_ACK it writes, so the caller sends any command afterwards and, Zenoh
+    keeping one publisher's order, everything the vehicle sent before that ACK is in the file.
+    """
+
+    def __init__(self, options: ZenohOptions, path: Path, *, sysid: int | None,
+                 timeout_s: float = 600.0) -> None:
+        self._finishing = threading.Event()
+        self._subscribed = threading.Event()
+        self._result: list[RecordResult] = []
+        self._thread = threading.Thread(target=lambda: self._result.append(record_tlog(
+            options, path, sysid=sysid, duration_s=timeout_s, ready=self._subscribed.set,
+            stop_after=self._is_stop)), daemon=True)
+
+    def _is_stop(self, frame: bytes) -> bool:
+        header = frame_header(frame)
+        return (self._finishing.is_set() and header is not None
+                and header.msgid == mavlink.MAVLINK_MSG_ID_COMMAND_ACK)
+
+    def start(self, timeout_s: float = 30.0) -> None:
+        self._thread.start()
+        if not self._subscribed.wait(timeout_s):
+            raise RecordingError("timeout: the recording did not subscribe")
+
+    def finish(self) -> None:
+        """Stop after the next COMMAND_ACK (send a command after this call)."""
+        self._finishing.set()
+
+    def join(self, timeout_s: float = 60.0) -> RecordResult:
+        self._thread.join(timeout_s)
+        if not self._result:
+            raise RecordingError("timeout: the recording did not finish")
+        return self._result[0]

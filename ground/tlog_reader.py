@@ -33,6 +33,15 @@ from fastcrc import crc16 as _fastcrc16
 
 from depthpilot.debug_arrays import CTRL, CTRL_V1, SIM_TRUTH, ctrl_from_v1
 from depthpilot.dialect import mavlink
+from depthpilot.frames import (
+    CRC_LEN,
+    HEADER_V1,
+    HEADER_V2,
+    INCOMPAT_SIGNED,
+    MAGIC_V1,
+    MAGIC_V2,
+    SIGNATURE_LEN,
+)
 from depthpilot.wire import usec_to_s
 
 __all__ = ["WANTED_TYPES", "TlogData", "TlogError", "read_tlog"]
@@ -44,10 +53,11 @@ WANTED_TYPES = ("DEBUG_FLOAT_ARRAY", "LOCAL_POSITION_NED", "POSITION_TARGET_LOCA
 """Message types decoded by default. DEBUG_FLOAT_ARRAY is split into the streams 'ctrl',
 'sim_truth' and 'DEBUG_FLOAT_ARRAY' (any other array)."""
 
-MAGIC_V2, MAGIC_V1 = 0xFD, 0xFE
 _TS_LEN = 8
-_MIN_RECORD = _TS_LEN + 8  # timestamp + the shortest (v1, empty) frame
-_SIGNED = 0x01
+_MIN_RECORD = _TS_LEN + HEADER_V1 + CRC_LEN  # timestamp + the shortest (v1, empty) frame
+_V2_FIXED = _TS_LEN + HEADER_V2 + CRC_LEN
+"""Record bytes of a MAVLink 2 frame besides its payload (and signature)."""
+_V1_FIXED = _TS_LEN + HEADER_V1 + CRC_LEN
 _PLAUSIBLE_WINDOW_US = 7 * 86_400 * 10**6
 """Receive times further than this from the file's (recent) median are implausible."""
 _SCAN_CHUNK_BYTES = 1 << 22
@@ -173,11 +183,11 @@ def _frame_end(buf: bytes, pos: int, n: int) -> int:
     """End offset of the record at ``pos`` if structurally plausible, else -1."""
     if pos < 0 or pos + _MIN_RECORD > n:
         return -1
-    magic = buf[pos + 8]
+    magic = buf[pos + _TS_LEN]
     if magic == MAGIC_V2:
-        end = pos + 20 + buf[pos + 9] + (13 if buf[pos + 10] & _SIGNED else 0)
+        end = pos + _V2_FIXED + buf[pos + 9] + (SIGNATURE_LEN if buf[pos + 10] & INCOMPAT_SIGNED else 0)
     elif magic == MAGIC_V1:
-        end = pos + 16 + buf[pos + 9]
+        end = pos + _V1_FIXED + buf[pos + 9]
     else:
         return -1
     return end if end <= n else -1
@@ -188,9 +198,9 @@ def _record_crc_ok(buf: bytes, pos: int) -> bool | None:
     f = pos + _TS_LEN
     plen = buf[f + 1]
     if buf[f] == MAGIC_V2:
-        hdr, msg_id = 10, buf[f + 7] | buf[f + 8] << 8 | buf[f + 9] << 16
+        hdr, msg_id = HEADER_V2, buf[f + 7] | buf[f + 8] << 8 | buf[f + 9] << 16
     else:
-        hdr, msg_id = 6, buf[f + 5]
+        hdr, msg_id = HEADER_V1, buf[f + 5]
     layout = _layout(msg_id)
     if layout is None:
         return None
@@ -240,15 +250,17 @@ def _scan(buf: bytes, progress: Callable[[int, int], None] | None,
     regions: list[tuple[int, int]] = []
     damaged = 0
     pos = 0
+    v2, v1, v2_fixed, v1_fixed = MAGIC_V2, MAGIC_V1, _V2_FIXED, _V1_FIXED
+    sig_len, signed = SIGNATURE_LEN, INCOMPAT_SIGNED
     validated = -1  # the last record already CRC-checked while resynchronizing
     while pos < n:
         stop = min(pos + _SCAN_CHUNK_BYTES, n - _MIN_RECORD)
         while pos <= stop:  # hot loop: structure only, CRCs are checked vectorized later
-            magic = buf[pos + 8]
-            if magic == 0xFD:
-                end = pos + 20 + buf[pos + 9] + (13 if buf[pos + 10] & 1 else 0)
-            elif magic == 0xFE:
-                end = pos + 16 + buf[pos + 9]
+            magic = buf[pos + 8]  # _TS_LEN; locals below, as globals cost ~20 ns a lookup here
+            if magic == v2:
+                end = pos + v2_fixed + buf[pos + 9] + (sig_len if buf[pos + 10] & signed else 0)
+            elif magic == v1:
+                end = pos + v1_fixed + buf[pos + 9]
             else:
                 break
             if end > n:
@@ -400,7 +412,7 @@ def read_tlog(path: str | Path, *, progress: Callable[[int, int], None] | None =
     v2 = u8[f] == MAGIC_V2
     plen = u8[f + 1].astype(np.int64)
 
-    head = _gather(u8, f, 10).astype(np.int64)
+    head = _gather(u8, f, HEADER_V2).astype(np.int64)
 
     def at(k: int) -> np.ndarray:
         return head[:, k]
@@ -422,7 +434,7 @@ def read_tlog(path: str | Path, *, progress: Callable[[int, int], None] | None =
         if layout is None:
             good[grp] = True  # not in the dialect: cannot check, keep for counts and sequence
             continue
-        hdr = 10 if v2[i0] else 6
+        hdr = HEADER_V2 if v2[i0] else HEADER_V1
         ok, payload = _check_and_extract(u8, f[grp], hdr, int(plen[i0]), layout)
         good[grp] = ok
         if layout.msg_id in wanted:

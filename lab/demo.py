@@ -8,7 +8,6 @@ Children are cleaned up on success, failure and Ctrl-C (the Stack context manage
 
 from __future__ import annotations
 
-import threading
 import time
 from dataclasses import dataclass
 from importlib import resources
@@ -18,12 +17,11 @@ from typing import Any
 import numpy as np
 
 from depthpilot.dialect import mavlink
-from depthpilot.frames import frame_header
 from depthpilot.wire import ARM_PARAM, AUTOPILOT_COMPID, DISARM_PARAM, VEHICLE_SYSID_DEFAULT, Mode
 from depthpilot.zenoh_link import ground_options
 from ground.logread import FlightLog, read_flight
 from ground.metrics import rmse, total_variation_per_s
-from ground.recorder import RecordResult, record_tlog
+from ground.recorder import BackgroundRecording
 from ground.vehicle import GroundError, VehicleClient
 from lab.stack import Stack, StackConfig, free_tcp_port
 
@@ -104,25 +102,13 @@ def run_demo(out_dir: Path, *, preset: str = "tuned", controller: str = "asmc",
     cfg = StackConfig(zenoh_port=port, log_dir=out_dir / "logs",
                       sitl_args=("--preset", preset, "--speed", "0", "--noise", "0.02"),
                       autopilot_args=("--preset", preset, "--controller", controller))
-    subscribed, finished = threading.Event(), threading.Event()
-    log_result: list[RecordResult] = []
-    ack = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
-
-    def is_ack(frame: bytes) -> bool:
-        header = frame_header(frame)
-        return finished.is_set() and header is not None and header.msgid == ack
-
     sysid = VEHICLE_SYSID_DEFAULT
     with Stack(cfg) as stack:
         stack.start_autopilot()
         vehicle = VehicleClient(options, sysid, discover_timeout_s=30)
         try:
-            logger = threading.Thread(target=lambda: log_result.append(record_tlog(
-                options, tlog, sysid=sysid, duration_s=timeout_s, ready=subscribed.set, stop_after=is_ack)),
-                daemon=True)
-            logger.start()
-            if not subscribed.wait(30):
-                raise GroundError("timeout: the logger did not start")
+            recording = BackgroundRecording(options, tlog, sysid=sysid, timeout_s=timeout_s)
+            recording.start()
             progress(f"uploading {len(items) - 1} mission items")
             mission_client.upload(vehicle, vehicle.mav, items, mission_client.Target(sysid, AUTOPILOT_COMPID))
             progress("starting the simulator (lockstep, as fast as possible)")
@@ -136,16 +122,13 @@ def run_demo(out_dir: Path, *, preset: str = "tuned", controller: str = "asmc",
                 raise GroundError("timeout: the mission did not complete")
             progress("mission complete")
             vehicle.require(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, DISARM_PARAM, what="disarm")
-            finished.set()
-            # The logger stops after this ACK.
-            vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, DISARM_PARAM)
-            logger.join(60)
+            recording.finish()
+            vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, DISARM_PARAM)  # its ACK is logged last
+            logged = recording.join()
         finally:
             vehicle.close()
     flight = read_flight(tlog)
     summary = flight_summary(flight)
-    if not log_result:
-        raise GroundError("the logger did not finish")
-    summary.update({"frames": log_result[0].frames, "frames_lost": log_result[0].lost})
+    summary.update({"frames": logged.frames, "frames_lost": logged.lost})
     plot_flight(flight, plot, f"depthpilot demo: {controller} ({preset} preset), 2 cm sensor noise")
     return DemoResult(tlog, plot, summary)

@@ -11,7 +11,6 @@ both paths agree.
 from __future__ import annotations
 
 import math
-import threading
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
@@ -19,11 +18,10 @@ from typing import Any
 import numpy as np
 
 from depthpilot.dialect import mavlink
-from depthpilot.frames import frame_header
 from depthpilot.wire import VEHICLE_SYSID_DEFAULT
 from depthpilot.zenoh_link import ground_options
 from ground.logread import read_flight
-from ground.recorder import RecordResult, record_tlog
+from ground.recorder import BackgroundRecording
 from ground.vehicle import GroundError, VehicleClient
 from lab.inprocess import RunRecord
 from lab.paper import Preset, Scenario, run_paper, scenario_configs
@@ -65,36 +63,22 @@ def fly_scenario(preset: Preset, scenario: Scenario, tlog: Path, *, duration_s: 
                         "--mission-duration", repr(preset.scenarios.duration_s), "--telemetry-hz", repr(rate)))
     if sitl.sensor.seed != sitl.disturbance.seed + 1:
         raise GroundError("the stack derives the sensor seed as disturbance seed + 1")
-    subscribed, flown = threading.Event(), threading.Event()
-    result: list[RecordResult] = []
-    ack = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
-
-    def is_ack(frame: bytes) -> bool:
-        header = frame_header(frame)
-        return flown.is_set() and header is not None and header.msgid == ack
-
     with Stack(cfg) as stack:
         stack.start_autopilot()
         vehicle = VehicleClient(options, VEHICLE_SYSID_DEFAULT, discover_timeout_s=30)
         try:
-            logger = threading.Thread(target=lambda: result.append(record_tlog(
-                options, tlog, sysid=VEHICLE_SYSID_DEFAULT, duration_s=timeout_s, ready=subscribed.set,
-                stop_after=is_ack)), daemon=True)
-            logger.start()
-            if not subscribed.wait(30):
-                raise GroundError("timeout: the logger did not start")
+            recording = BackgroundRecording(options, tlog, sysid=VEHICLE_SYSID_DEFAULT, timeout_s=timeout_s)
+            recording.start()
             vehicle.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0.0, 0.0)  # the route is up
             stack.start_sitl()
             stack.wait_sitl(timeout_s)
-            flown.set()
-            vehicle.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0.0, 0.0)  # flush: logged last
-            logger.join(60)
+            recording.finish()
+            vehicle.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0.0, 0.0)  # its ACK is logged last
+            logged = recording.join()
         finally:
             vehicle.close()
-    if not result:
-        raise GroundError(f"{tlog}: the logger did not finish")
-    if result[0].lost:
-        raise GroundError(f"{tlog}: {result[0].lost} frames lost in logging")
+    if logged.lost:
+        raise GroundError(f"{tlog}: {logged.lost} frames lost in logging")
     return record_from_tlog(tlog)
 
 

@@ -8,7 +8,11 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
+from depthpilot.wire import Mode
 from ground.logread import read_flight
+from ground.tlog_reader import read_tlog
 
 
 def _children_of(pid: int) -> list[int]:
@@ -29,15 +33,20 @@ def _alive(pids: list[int]) -> list[int]:
     return alive
 
 
-def test_demo_flies_logs_and_analyses(tmp_path: Path) -> None:
+@pytest.mark.parametrize("controller", ["asmc", "sta"])
+def test_demo_flies_logs_and_analyses(tmp_path: Path, controller: str) -> None:
     out = tmp_path / "demo"
-    proc = subprocess.run([sys.executable, "-m", "ground", "demo", "--out", str(out)], capture_output=True,
-                          text=True, timeout=300, check=False)
+    proc = subprocess.run([sys.executable, "-m", "ground", "demo", "--out", str(out),
+                           "--controller", controller],
+                          capture_output=True, text=True, timeout=300, check=False)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "mission complete" in proc.stdout and "frames_lost" in proc.stdout
     assert (out / "demo.png").stat().st_size > 20_000
+    log = read_tlog(out / "demo.tlog")
+    assert log.lost_frames == 0 and log.bad_crc == 0  # every frame the vehicle sent is in the log
     flight = read_flight(out / "demo.tlog")
-    auto = flight.ctrl["mode"] == 2.0
+    assert set(flight.internals) == {controller}  # the log says which controller flew
+    auto = flight.ctrl["mode"] == Mode.AUTO.value
     err = flight.truth["depth_m"][auto] - flight.ctrl["depth_ref_m"][auto]
     assert auto.sum() > 5000  # > 100 s of AUTO at 50 Hz
     assert float((err**2).mean() ** 0.5) < 0.02

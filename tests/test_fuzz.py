@@ -297,3 +297,31 @@ def test_bug_longer_mission_uploaded_during_auto() -> None:
     h.feed_all(upload_frames(h.gcs, items_for([2.0, 3.0, 4.0])))
     for _ in range(200):
         h.check_step()
+
+
+def test_bug_depth_limit_lowered_during_auto() -> None:
+    # The harness flies its mission in AUTO at 2 m; a valid PARAM_SET puts the limit above it.
+    h = fresh("depth_limit")
+    for _ in range(300):  # into the mission, past its first items
+        h.check_step()
+    h.feed(h.frame(h.gcs.param_set_encode(SYSID, COMPID, b"DEPTH_LIMIT", 1.0, 9)))
+    for _ in range(300):
+        h.check_step()  # used to raise IndexError in the mission tracker, stopping the process
+    assert h.app.core.failsafe.name == "DEPTH_LIMIT"
+
+
+def test_bug_telemetry_of_a_diverged_estimate() -> None:
+    # Valid but absurd settings (a 0.5 kg nominal model, the observer, a stiff PID) made the
+    # estimate diverge past float32 and the telemetry packing raise (found by the 1 M-case run).
+    h = fresh("diverged")
+    h.app.params.set_many({"CTRL_TYPE": 2.0, "MDL_MASS": 0.52, "MDL_DRAG": 98.9, "EST_TYPE": 2.0,
+                           "ESO_BW": 13.96, "PID_KP_Z": 99.7, "PID_KP_VZ": 42.8, "PID_KI_VZ": 66.9,
+                           "PID_KD_VZ": 4.93, "PID_D_FLT": 34.3, "PID_VZ_DN_MAX": 7.28, "PID_VZ_UP_MAX": 6.54,
+                           "PID_I_MAX": 92.6, "MOT_THR_LIM": 52.4})
+    h.app._apply_params()
+    diverged = False
+    for _ in range(400):
+        h.check_step()  # the answer and the telemetry go out whatever the estimate
+        est = h.app.core.estimate
+        diverged |= est is not None and not abs(est.heave_accel_m_s2) < 3.4e38
+    assert diverged

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -14,10 +13,10 @@ import pytest
 
 from depthpilot.debug_arrays import CTRL
 from depthpilot.dialect import mavlink
-from depthpilot.frames import SequenceCounter, frame_header
+from depthpilot.frames import SequenceCounter
 from depthpilot.zenoh_link import ground_options
 from ground.logread import read_flight
-from ground.recorder import RecordResult, record_tlog
+from ground.recorder import BackgroundRecording
 from ground.vehicle import GroundError, VehicleClient, discover
 from lab.stack import Stack, StackConfig, free_tcp_port
 
@@ -90,32 +89,24 @@ def test_sixty_second_log_has_no_gaps_and_mavlogdump_reads_it(tmp_path: Path) ->
     cfg = StackConfig(zenoh_port=port, sitl_args=(*PAPER, "--speed", "0", "--duration", "60",
                                                   "--noise", "0.02"),
                       autopilot_args=(*PAPER, "--arm", "--mode", "auto", "--mission", "paper"))
-    subscribed, flown = threading.Event(), threading.Event()
-    result: list[RecordResult] = []
     with Stack(cfg) as stack:
         stack.start_autopilot()
         options = ground_options(connect=[f"tcp/127.0.0.1:{port}"])
         vehicle = VehicleClient(options, 1, discover_timeout_s=10)
-        def is_ack(frame: bytes) -> bool:
-            header = frame_header(frame)
-            return flown.is_set() and header is not None and header.msgid == mavlink.MAVLINK_MSG_ID_COMMAND_ACK
-
-        logger = threading.Thread(target=lambda: result.append(record_tlog(
-            options, path, sysid=1, duration_s=120, ready=subscribed.set, stop_after=is_ack)))
-        logger.start()
-        assert subscribed.wait(10)
+        recording = BackgroundRecording(options, path, sysid=1, timeout_s=120)
+        recording.start(10)
         # The logger's subscription is declared; a round trip on the vehicle link proves the
         # route exists before any telemetry that matters is published.
         assert vehicle.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0.0, 0.0) == mavlink.MAV_RESULT_DENIED
         stack.start_sitl()
         summary = stack.wait_sitl(120)
-        flown.set()
+        recording.finish()
         # Zenoh keeps one publisher's order: once this ACK is logged, everything before it is.
         vehicle.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0.0, 0.0)
         vehicle.close()
-        logger.join(60)
+        logged = recording.join(60)
     assert summary["exchanges"] == 6000
-    assert result[0].lost == 0 and result[0].bad == 0
+    assert logged.lost == 0 and logged.bad == 0
     flight = read_flight(path)
     assert flight.time_s.size == 3001  # 50 Hz over [0, 60] s, every row
     assert np.allclose(np.diff(flight.time_s), 0.02)
@@ -125,7 +116,7 @@ def test_sixty_second_log_has_no_gaps_and_mavlogdump_reads_it(tmp_path: Path) ->
         frame_len = 12 + data[offset + 9] + (13 if data[offset + 10] & 1 else 0)
         assert counter.add_frame(data[offset + 8:offset + 8 + frame_len])
         offset += 8 + frame_len
-    assert offset == len(data) and counter.frames == result[0].frames and counter.lost == 0
+    assert offset == len(data) and counter.frames == logged.frames and counter.lost == 0
     dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types",
                            "LOCAL_POSITION_NED", str(path)], capture_output=True, text=True, timeout=120,
                           check=False)

@@ -119,3 +119,18 @@ def test_pure_core_loads_no_transport() -> None:
             "print(bad)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
     assert proc.stdout.strip() == "[]"
+
+
+def test_ctrl_values_beyond_float32_travel_as_inf() -> None:
+    """A finite value beyond float32's range (a diverging estimate, a huge gain) must not stop the
+    telemetry: pymavlink raises on packing it, the layout sends +-inf instead (fuzzer finding)."""
+    from depthpilot.debug_arrays import CTRL
+    from depthpilot.dialect import encoder
+
+    mav = encoder(1, 1)
+    row = [0.0] * len(CTRL.fields)
+    row[CTRL.index("thrust_demand_n")], row[CTRL.index("internal_3")] = 1e39, -1e300
+    msg = mav.debug_float_array_encode(0, CTRL.wire_name, CTRL.array_id, CTRL.encode_row(row))
+    decoded = encoder(2, 2).decode(bytearray(msg.pack(mav)))
+    values = CTRL.decode(decoded.data)
+    assert values["thrust_demand_n"] == float("inf") and values["internal_3"] == float("-inf")

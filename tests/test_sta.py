@@ -160,3 +160,31 @@ def test_one_registry_row_makes_it_a_full_controller() -> None:
     ctrl_type = names["CTRL_TYPE"]
     assert (ctrl_type.code_of("sta"), "sta") in ctrl_type.choices
     assert [i.name for i in spec.internals] == ["s", "s_dot", "prop_n", "integral_n", "k1", "k2"]
+
+
+def _rows(preset_name: str, overrides: dict[str, float] | None = None) -> dict[tuple[str, str], dict]:
+    from lab.compare import compare, with_params
+
+    preset = with_params(load_preset(preset_name), overrides or {})
+    return {(row["scenario"], row["controller"]): row for row in compare(preset, ["smc", "sta"])}
+
+
+def test_against_the_smc_on_the_paper_scenarios() -> None:
+    """The docs/sta.md rows (python -m lab.compare --preset paper)."""
+    rows = _rows("paper")
+    for start in ("z0=0 noisy", "z0=-1 noisy"):
+        sta, smc = rows[(start, "sta")], rows[(start, "smc")]
+        assert 0.0085 < sta["rmse_after20_m"] < 0.0105 and 0.026 < smc["rmse_after20_m"] < 0.0285
+        assert 10.0 < sta["chattering_n_per_s"] < 12.0 and 30.0 < smc["chattering_n_per_s"] < 36.0
+        assert 20.0 < sta["t_converge_s"] < 22.0  # the only one of the three that converges under noise
+    noise_free = rows[("z0=-1", "sta")], rows[("z0=-1", "smc")]
+    assert noise_free[0]["t_converge_s"] == pytest.approx(12.5, abs=0.3)  # slower than the SMC ...
+    assert noise_free[1]["t_converge_s"] == pytest.approx(8.16, abs=0.05)
+    assert noise_free[0]["peak_thrust_n"] == pytest.approx(27.7, abs=0.5)  # ... with a lower peak
+    assert noise_free[0]["rmse_after20_m"] < 0.5e-3 < noise_free[1]["rmse_after20_m"]
+
+
+def test_more_gain_than_the_bound_amplifies_the_estimator_noise() -> None:
+    rows = _rows("paper", {"STA_L": 0.4})
+    assert rows[("z0=0 noisy", "sta")]["rmse_after20_m"] > 0.1  # docs/sta.md: 117 mm
+    assert rows[("z0=-1", "sta")]["t_converge_s"] < 7.2  # but converges faster noise-free (6.90 s)

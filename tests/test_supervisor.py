@@ -210,3 +210,25 @@ def test_commands_are_validated_once_and_typed() -> None:
     with pytest.raises(CommandRefusedError):
         ap.set_mode("auto")  # type: ignore[arg-type]
     assert ap.step(0.02, _p(1.0)).mode is Mode.GUIDED  # nothing refused was queued
+
+
+def test_depth_limit_during_a_mission_surfaces_without_tracking_it() -> None:
+    """Lowering DEPTH_LIMIT below the vehicle while it flies a mission: the failsafe replaces the
+    mission's trajectory by an ascent in AUTO; mission progress must stop, not index the ascent's
+    one waypoint as the mission's (an IndexError that stopped the process; fuzzer finding)."""
+    mission = Mission(waypoints=(Waypoint(depth_m=1.0), Waypoint(depth_m=2.0, hold_s=5.0),
+                                 Waypoint(depth_m=0.5)))
+    ap = DepthAutopilot(AutopilotConfig(), mission)
+    ap.step(0.0, _p(1.0))
+    ap.arm()
+    ap.set_mode(Mode.AUTO)
+    k = 1
+    while not ap.reached:  # waypoint 1 (already at 1 m) is reached first
+        ap.step(0.01 * k, _p(1.0))
+        k += 1
+    ap.reached.clear()
+    ap.reconfigure(dataclasses.replace(ap.config, depth_limit_m=0.5))
+    steps = [ap.step(0.01 * (k + i), _p(1.0)) for i in range(3000)]
+    assert steps[0].failsafe is Failsafe.DEPTH_LIMIT and steps[0].mode is Mode.AUTO
+    assert all(s.reference is not None and s.reference.depth_m < 1.0 for s in steps[1:])  # going up
+    assert ap.reached == [] and all("mission complete" not in e.text for s in steps for e in s.events)

@@ -269,3 +269,26 @@ def test_random_damage_never_raises(tmp_path: Path) -> None:
         assert 0 < data.frames <= len(RECORDS) + 1
         assert data.skipped_bytes <= len(buf)
         assert sum(data.counts.values()) == data.frames
+
+
+def test_vectorized_gap_count_equals_the_frame_counter(tmp_path: Path) -> None:
+    """read_tlog counts sequence gaps with numpy for speed; it must agree with the one scalar
+    counter every link uses (depthpilot.frames.SequenceCounter), sender by sender."""
+    from depthpilot.frames import SequenceCounter
+
+    rng = np.random.default_rng(7)
+    senders = {(1, 1): mavlink.MAVLink(None, srcSystem=1, srcComponent=1),
+               (1, 200): mavlink.MAVLink(None, srcSystem=1, srcComponent=200),
+               (2, 1): mavlink.MAVLink(None, srcSystem=2, srcComponent=1)}
+    records, counter = [], SequenceCounter()
+    for k in range(3000):
+        mav = senders[list(senders)[int(rng.integers(0, 3))]]
+        mav.seq = (mav.seq + int(rng.choice([0, 0, 0, 1, 5, 255]))) % 256  # drops, some wrapping
+        frame = mav.heartbeat_encode(0, 0, 0, 0, 0).pack(mav)
+        mav.seq = (mav.seq + 1) % 256
+        assert counter.add_frame(frame)
+        records.append((START_US + k).to_bytes(8, "big") + frame)
+    data = read_tlog(_write(tmp_path, records))
+    assert counter.lost > 1000
+    assert data.lost_frames == counter.lost
+    assert {k: v for k, v in data.lost_by_sender.items() if v} == counter.lost_by_sender
