@@ -9,28 +9,38 @@ reaches the controller.
 Wall clock is read here only for HEARTBEAT (1 Hz) and the link watchdog: no simulator message
 for ``failsafe.link_timeout_s`` raises the sensor failsafe. A simulator restart (its time going
 backwards, or the RESET flag) resets the estimator; the mode logic survives it.
+
+Inbound input never stops the process (docs/protocol.md, "Robustness"): every field a handler
+uses is checked and an invalid request is refused with the protocol's code; a HIL_SENSOR pressure
+that is not a physical reading is dropped and counted (``invalid_samples``,
+SYS_STATUS.errors_count3); and should a handler raise anyway, the exception is caught per
+message, counted (``faults``, SYS_STATUS.errors_count1), announced by STATUSTEXT and answered
+with the protocol's failure (COMMAND_ACK FAILED, MISSION_ACK ERROR, the PARAM_VALUE in force, a
+zero-thrust lockstep answer), and the loop goes on.
 """
 
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from autopilot.commands import handle_command_long, handle_position_target
+from autopilot.commands import command_ack, handle_command_long, handle_position_target
 from autopilot.config import AutopilotConfig
 from autopilot.mission_protocol import MissionServer
-from autopilot.mission_store import load_mission_file, save_mission_file
-from autopilot.params import PARAM_MESSAGES, ParamStore, handle_param_message
+from autopilot.mission_store import MissionFileCorruptError, load_mission_file, save_mission_file, set_aside
+from autopilot.params import PARAM_MESSAGES, ParamStore, decode_param_id, handle_param_message, param_value_msg
 from autopilot.supervisor import CommandRefusedError, DepthAutopilot, Event, Failsafe, Mission, Mode, boot
 from autopilot.telemetry import TelemetryRates, TelemetryScheduler, heartbeat
 from depthpilot.debug_arrays import SIM_TRUTH
+from depthpilot.dialect import mavlink
 from depthpilot.files import PersistError
 from depthpilot.link import MavEndpoint, open_endpoint
-from depthpilot.missions import MissionItem, MissionItemError, MissionResult, decode_items
+from depthpilot.missions import NO_MISSION_TOTAL, MissionItem, MissionItemError, MissionResult, decode_items
 from depthpilot.wire import (
     ACTUATOR_CHANNELS,
     AUTOPILOT_COMPID,
@@ -38,6 +48,8 @@ from depthpilot.wire import (
     HIL_ACTUATOR_LOCKSTEP,
     HIL_SENSOR_ABS_PRESSURE,
     HIL_SENSOR_RESET,
+    MAX_HIL_TIME_USEC,
+    MAX_PRESSURE_HPA,
     USEC_PER_S,
     Severity,
     addressed_to,
@@ -48,6 +60,22 @@ from depthpilot.wire import (
     wire_hpa_to_pressure_pa,
 )
 from depthpilot.zenoh_link import ZenohOptions, ZenohVehicleEndpoint
+
+LOG = logging.getLogger("depthpilot.autopilot")
+FAULT_TEXT_EVERY_S = 1.0
+"""At most one 'internal error' STATUSTEXT per second (wall), however many faults."""
+TEMPERATURE_RANGE_C = (-100.0, 200.0)
+"""A HIL_SENSOR temperature outside this range is not a reading (telemetry keeps the last one)."""
+
+BOOT_WARNING_EVERY_S = 30.0
+"""A start-up warning about the saved mission repeats this often (wall s) until a mission is
+accepted, so a ground station that connects later still sees it (ArduPilot repeats its pre-arm
+failures the same way)."""
+
+GROUND_BUDGET_S = 0.005
+"""Wall time per loop for ground requests (all links together; at least one message each).
+Beyond it the rest waits in the link's queue: at 100 Hz, half of each control period stays free
+for the simulator link however hard the ground links are flooded."""
 
 SPIN_S = 0.001
 """Busy-poll window before sleeping on the simulator link (s): in fast lockstep the next
@@ -91,24 +119,42 @@ class AutopilotApp:
         config = self.config = self.params.config  # saved parameters apply from the start
         self._param_changes = self.params.change_count
         self.core: DepthAutopilot = boot(config, options.mission, arm=options.arm, mode=options.mode)
+        # Persisted state first, so a refused start has opened no socket.
+        self._boot_events: list[Event] = []
+        """Start-up warnings about the saved mission, repeated until a mission is accepted."""
+        self._next_boot_warning = -math.inf
+        saved: tuple[MissionItem, ...] = ()
+        if options.mission_file is not None:
+            try:
+                saved = load_mission_file(options.mission_file)
+            except MissionFileCorruptError as exc:  # start without it: a mission is re-uploaded
+                try:
+                    moved = set_aside(options.mission_file)
+                except OSError as err:
+                    why = err.strerror or str(err)
+                    raise MissionFileCorruptError(f"{exc}; cannot set it aside: {why}") from None
+                LOG.warning("%s; started without a mission, the file is now %s", exc, moved)
+                self._boot_events.append(Event(Severity.WARNING, "saved mission unreadable: set aside"))
         self.sim = sim_link or open_endpoint(options.sim_url, sysid=options.sysid, compid=AUTOPILOT_COMPID)
         self.links: list[Any] = []
         """Ground links (Zenoh, plain MAVLink): telemetry goes to all, requests come from any."""
         if ground_links is not None:
             self.links.extend(ground_links)
         else:
-            if options.zenoh is not None:
-                self.links.append(ZenohVehicleEndpoint(options.zenoh, sysid=options.sysid,
-                                                       compid=AUTOPILOT_COMPID,
-                                                       signing_key=options.signing_key))
-            if options.gcs_url:
-                self.links.append(open_endpoint(options.gcs_url, sysid=options.sysid,
-                                                compid=AUTOPILOT_COMPID, signing_key=options.signing_key))
+            try:
+                if options.zenoh is not None:
+                    self.links.append(ZenohVehicleEndpoint(options.zenoh, sysid=options.sysid,
+                                                           compid=AUTOPILOT_COMPID,
+                                                           signing_key=options.signing_key))
+                if options.gcs_url:
+                    self.links.append(open_endpoint(options.gcs_url, sysid=options.sysid,
+                                                    compid=AUTOPILOT_COMPID, signing_key=options.signing_key))
+            except BaseException:
+                self.close()  # what was opened so far
+                raise
         # A message is built once (with this encoder) and packed by each link with its own seq.
         self.mav = self.sim.mav
         self.telemetry = TelemetryScheduler(self.mav, self.params.telemetry, config.model.full_thrust_n)
-        self._boot_events: list[Event] = []
-        saved = load_mission_file(options.mission_file) if options.mission_file else ()
         self.missions = MissionServer(self.mav, system_id=options.sysid, component_id=AUTOPILOT_COMPID,
                                       commit=self._commit_mission, items=saved)
         if saved and options.mission is None:
@@ -116,7 +162,7 @@ class AutopilotApp:
                 self.core.set_mission(Mission.from_legs(decode_items(saved, config.depth_limit_m)))
             except (MissionItemError, CommandRefusedError) as exc:
                 self.core.drain_events()
-                self._boot_events = [Event(Severity.WARNING, f"saved mission refused: {exc}"[:50])]
+                self._boot_events.append(Event(Severity.WARNING, f"saved mission refused: {exc}"[:50]))
         self._mission_link: Any = None
         self.period_usec = round(USEC_PER_S / config.control_rate_hz)
         self.command = 0.0
@@ -130,6 +176,15 @@ class AutopilotApp:
         self._link_lost = False
         self._last_heartbeat = -math.inf
         self.steps = 0
+        self.faults = 0
+        """Handler exceptions caught (SYS_STATUS.errors_count1); 0 unless there is a bug."""
+        self.last_fault: Exception | None = None
+        """The latest of them (the in-process fuzz harness re-raises it: the net hides nothing)."""
+        self.invalid_samples = 0
+        """HIL_SENSOR samples dropped as not physical (SYS_STATUS.errors_count3)."""
+        self.time_resets = 0
+        """Simulator time restarts: HIL_SENSOR time going back or flagged reset (errors_count4)."""
+        self._last_fault_text = -math.inf
         self._answer = self.sim.mav.hil_actuator_controls_encode(0, [0.0] * ACTUATOR_CHANNELS, 0,
                                                                  HIL_ACTUATOR_LOCKSTEP)
         self.stop = False
@@ -156,15 +211,23 @@ class AutopilotApp:
 
     def _on_hil_sensor(self, msg: Any) -> None:
         t_usec = int(msg.time_usec)
+        if t_usec > MAX_HIL_TIME_USEC:
+            self.invalid_samples += 1  # not a time: dropped whole, unanswered (docs/protocol.md)
+            return
         if (msg.fields_updated & HIL_SENSOR_RESET and self._last_time_usec is not None) or (
                 self._last_time_usec is not None and t_usec < self._last_time_usec):
+            self.time_resets += 1  # a simulator restart: estimator and telemetry start over
             self.core.reset_time()
             self.telemetry.reset()
             self._next_control_usec = None
         self._last_time_usec = t_usec
-        if msg.fields_updated & HIL_SENSOR_ABS_PRESSURE and math.isfinite(msg.abs_pressure):
-            self._pending_pressure_pa = wire_hpa_to_pressure_pa(msg.abs_pressure)
-            self._pending_temperature_c = float(msg.temperature)
+        if msg.fields_updated & HIL_SENSOR_ABS_PRESSURE:
+            if 0.0 <= msg.abs_pressure <= MAX_PRESSURE_HPA:  # False for NaN
+                self._pending_pressure_pa = wire_hpa_to_pressure_pa(msg.abs_pressure)
+                if TEMPERATURE_RANGE_C[0] <= msg.temperature <= TEMPERATURE_RANGE_C[1]:
+                    self._pending_temperature_c = float(msg.temperature)
+            else:
+                self.invalid_samples += 1  # dropped: as if no sample came (the failsafe watches)
         step = None
         pressure = None
         if self._next_control_usec is None or t_usec >= self._next_control_usec:
@@ -186,9 +249,15 @@ class AutopilotApp:
                 self.publish(self.mav.mission_item_reached_encode(seq))
             self.core.reached.clear()
             if self.links:
+                items = self.missions.items
+                # MISSION_CURRENT: the item flown in AUTO, else the one AUTO would start from.
+                seq = self.core.mission_seq if step.mode is Mode.AUTO else self.missions.current_seq
                 for out in self.telemetry.messages(t_usec, step, pressure, self._pending_temperature_c,
-                                                   self.sim.bad_frames, self.core.mission_seq,
-                                                   sum(link.signing_rejects for link in self.links)):
+                                                   self.sim.bad_frames, seq,
+                                                   sum(link.signing_rejects for link in self.links),
+                                                   faults=self.faults, invalid_samples=self.invalid_samples,
+                                                   time_resets=self.time_resets,
+                                                   mission_total=len(items) - 1 if items else NO_MISSION_TOTAL):
                     self.publish(out)
 
     def _on_sim_message(self, msg: Any) -> None:
@@ -216,24 +285,82 @@ class AutopilotApp:
     def run_once(self, timeout_s: float = 0.05) -> None:
         now = time.monotonic()
         self._heartbeat(now)
-        if self._boot_events:
+        if self._boot_events and now >= self._next_boot_warning:
             self._announce(self._boot_events)
-            self._boot_events = []
-        if (self._last_sim_wall is not None and not self._link_lost
-                and now - self._last_sim_wall > self.config.failsafe.link_timeout_s):
-            self._link_lost = True
-            self.core.link_lost()
-            self._announce(self.core.drain_events())
+            self._next_boot_warning = now + BOOT_WARNING_EVERY_S
         # Busy-poll only when the simulator runs much faster than real time (lockstep flat out).
         self.sim.wait(timeout_s, spin_s=SPIN_S if self._sim_speed > 2.0 else 0.0)
         for msg in self.sim.poll():
-            self._on_sim_message(msg)
+            try:
+                self._on_sim_message(msg)
+            except Exception as exc:  # never fatal: count, announce, answer (module docstring)
+                self._fault(msg, exc)
+                if msg.get_type() == "HIL_SENSOR":
+                    self._answer_zero_thrust(msg)
+        # Judged after reading the link: time this process spent elsewhere (ground requests, the
+        # scheduler) with samples already waiting is not a silent simulator.
+        if (self._last_sim_wall is not None and not self._link_lost
+                and time.monotonic() - self._last_sim_wall > self.config.failsafe.link_timeout_s):
+            self._link_lost = True
+            self.core.link_lost()
+            self._announce(self.core.drain_events())
+        # Ground requests get a time budget per loop, shared by the links: a flood (however
+        # valid) waits its turn instead of starving the control loop (docs/protocol.md).
+        share_s = GROUND_BUDGET_S / max(len(self.links), 1)
         for link in self.links:
+            deadline = time.perf_counter() + share_s
             for msg in link.poll():
-                self.on_gcs_message(link, msg)
+                try:
+                    self.on_gcs_message(link, msg)
+                except Exception as exc:
+                    self._fault(msg, exc)
+                    self._refuse(link, msg)
+                if time.perf_counter() > deadline:
+                    break
         if self._mission_link is not None:
-            for reply in self.missions.tick(time.monotonic()):
-                self._mission_link.send(reply)
+            try:
+                for reply in self.missions.tick(time.monotonic()):
+                    self._mission_link.send(reply)
+            except Exception as exc:
+                self._fault(None, exc)
+
+    # -- faults: the last net under the per-field validation -----------------------------------------
+
+    def _fault(self, msg: Any, exc: Exception) -> None:
+        self.faults += 1
+        self.last_fault = exc
+        what = msg.get_type() if msg is not None else "mission timer"
+        LOG.exception("internal error handling %s (fault %d)", what, self.faults, exc_info=exc)
+        now = time.monotonic()
+        if now - self._last_fault_text >= FAULT_TEXT_EVERY_S:
+            self._last_fault_text = now
+            text = f"internal error: {type(exc).__name__} in {what}"
+            with contextlib.suppress(Exception):
+                self.publish(self.mav.statustext_encode(Severity.CRITICAL, statustext_bytes(text)))
+
+    def _answer_zero_thrust(self, msg: Any) -> None:
+        """The lockstep answer of a HIL_SENSOR whose handling failed: zero thrust for this period."""
+        with contextlib.suppress(Exception):
+            self.command = 0.0
+            answer = self._answer
+            answer.time_usec = int(msg.time_usec)
+            answer.controls[HEAVE_CHANNEL] = 0.0
+            self.sim.send(answer)
+
+    def _refuse(self, link: Any, msg: Any) -> None:
+        """The protocol's failure answer to a request whose handling raised."""
+        with contextlib.suppress(Exception):
+            mtype = msg.get_type()
+            partner = (msg.get_srcSystem(), msg.get_srcComponent())
+            if mtype == "COMMAND_LONG":
+                link.send(command_ack(self.mav, msg, mavlink.MAV_RESULT_FAILED))
+            elif mtype.startswith("MISSION_") and mtype != "MISSION_ACK":
+                link.send(self.mav.mission_ack_encode(*partner, mavlink.MAV_MISSION_ERROR,
+                                                      getattr(msg, "mission_type", 0)))
+            elif mtype == "PARAM_SET":
+                name = decode_param_id(msg.param_id)
+                if name in self.params:
+                    link.send(param_value_msg(self.params, self.mav, name))
 
     def on_gcs_message(self, link: Any, msg: Any) -> None:
         """A request from a ground link; replies go back on the same link."""
@@ -253,7 +380,8 @@ class AutopilotApp:
         elif mtype == "COMMAND_LONG":
             link.send(handle_command_long(self.core, self.telemetry, self.mav, msg))
         elif mtype == "SET_POSITION_TARGET_LOCAL_NED" and not handle_position_target(self.core, msg):
-            self._announce([Event(Severity.WARNING, f"guided depth {msg.z:.2f} m refused"[:50])])
+            z = f"{msg.z:.2f}" if abs(msg.z) < 1e6 else f"{msg.z:.3g}"  # fits STATUSTEXT's 50
+            self._announce([Event(Severity.WARNING, f"guided depth {z} m refused")])
 
     def _commit_mission(self, items: tuple[MissionItem, ...]) -> None:
         """MissionServer callback: validate, save, then install; raises MissionItemError to refuse.
@@ -276,6 +404,7 @@ class AutopilotApp:
             self.core.clear_mission()
         else:
             self.core.set_mission(mission)
+        self._boot_events = []
 
     def _on_mission_message(self, link: Any, msg: Any) -> None:
         before = self.missions.current_seq

@@ -232,6 +232,8 @@ class MissionServer:
     def _on_request(self, msg: Any, partner: Partner, now_s: float) -> list[Any]:
         download = self._download
         items = self._items
+        if download is not None and now_s >= download.deadline_s:
+            self._download = download = None  # expired (tick() may not have run since)
         if download is not None and download.partner == partner:
             items = download.items
             download.deadline_s = now_s + self.timeout_s * (self.retries + 1)

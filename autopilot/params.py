@@ -473,21 +473,25 @@ class ParamStore:
         except FileNotFoundError:
             return {}
         except (OSError, UnicodeDecodeError) as exc:
-            raise ParamError(str(path), f"cannot read: {exc}") from None
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            raise ParamError(str(path), f"cannot read: {reason}") from None
         try:
             doc = json.loads(text)
-        except json.JSONDecodeError as exc:
+        except (json.JSONDecodeError, RecursionError) as exc:
             raise ParamError(str(path), f"not valid JSON: {exc}") from None
         if not isinstance(doc, dict) or doc.get("version") != PARAM_FILE_VERSION:
             raise ParamError(str(path), f"expected an object with version {PARAM_FILE_VERSION}")
+        unknown = sorted(set(doc) - {"version", "params"})
+        if unknown:
+            raise ParamError(str(path), f"unknown field(s) {', '.join(map(repr, unknown))}")
         params = doc.get("params")
         if not isinstance(params, dict):
             raise ParamError(str(path), "expected a 'params' object")
         for name, value in params.items():
             if name not in self._specs:
                 raise ParamError(str(path), f"unknown parameter {name!r}")
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ParamError(str(path), f"{name}: expected a number, got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+                raise ParamError(str(path), f"{name}: expected a finite number, got {value!r}")
         return {name: float(value) for name, value in params.items()}
 
     def _write_file(self, path: Path, state: tuple[AutopilotConfig, TelemetryRates]) -> None:

@@ -193,12 +193,17 @@ class DepthAutopilot:
         return self.mode is not Mode.DISARMED
 
     def _check_depth(self, depth_m: object) -> float:
-        """``depth_m`` as a float, if it is a finite number within the depth limit."""
+        """``depth_m`` as a float, if it is a finite number between the surface and the depth limit."""
         if isinstance(depth_m, bool) or not isinstance(depth_m, int | float):
             raise CommandRefusedError(Refusal.INVALID, f"depth {depth_m!r} is not a number")
-        depth = float(depth_m)
+        try:
+            depth = float(depth_m) + 0.0  # -0.0 is the surface
+        except OverflowError:
+            depth = math.inf
         if not math.isfinite(depth):
             raise CommandRefusedError(Refusal.INVALID, "depth must be finite")
+        if depth < 0.0:
+            raise CommandRefusedError(Refusal.INVALID, f"depth {depth:.2f} m above the surface")
         if depth > self.config.depth_limit_m:
             raise CommandRefusedError(Refusal.DENIED,
                                       f"depth {depth:.2f} m beyond the limit {self.config.depth_limit_m:.2f} m")

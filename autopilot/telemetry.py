@@ -17,6 +17,7 @@ from autopilot.supervisor import AutopilotStep, Failsafe, Mode
 from depthpilot.config import require
 from depthpilot.debug_arrays import CTRL, INTERNAL_SLOTS
 from depthpilot.dialect import mavlink
+from depthpilot.missions import NO_MISSION_TOTAL
 from depthpilot.wire import (
     ACTUATOR_ACTIVE,
     ACTUATOR_OUTPUTS,
@@ -67,10 +68,14 @@ _SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mavlink.MAV_SYS_ST
 
 
 def sys_status(mav: mavlink.MAVLink, mode: Mode, failsafe: Failsafe, errors_comm: int,
-               signing_rejects: int = 0) -> Any:
+               signing_rejects: int = 0, faults: int = 0, invalid_samples: int = 0,
+               time_resets: int = 0) -> Any:
     """SYS_STATUS: pressure sensor health cleared by the sensor failsafe, depth control health
     cleared by the depth-limit failsafe; ``errors_comm`` = bad frames on the simulator link,
-    ``errors_count2`` = ground frames refused for a missing or bad signature."""
+    ``errors_count1`` = handler faults caught (0 unless there is a bug), ``errors_count2`` =
+    ground frames refused for a missing or bad signature, ``errors_count3`` = HIL_SENSOR samples
+    dropped as not physical, ``errors_count4`` = simulator time restarts (HIL_SENSOR time going
+    back, or its reset flag). Counters saturate at 65535."""
     enabled = mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
     if mode is not Mode.DISARMED:
         enabled |= (mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
@@ -81,7 +86,9 @@ def sys_status(mav: mavlink.MAVLink, mode: Mode, failsafe: Failsafe, errors_comm
     if Failsafe.DEPTH_LIMIT in failsafe:
         health &= ~mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
     return mav.sys_status_encode(_SENSORS, enabled, health, 0, 0, UNKNOWN_CURRENT, UNKNOWN_CURRENT, 0,
-                                 min(errors_comm, UINT16_MAX), 0, min(signing_rejects, UINT16_MAX), 0, 0)
+                                 min(errors_comm, UINT16_MAX), min(faults, UINT16_MAX),
+                                 min(signing_rejects, UINT16_MAX), min(invalid_samples, UINT16_MAX),
+                                 min(time_resets, UINT16_MAX))
 
 
 STREAM_IDS = {
@@ -184,15 +191,19 @@ class TelemetryScheduler:
 
     def messages(self, time_usec: int, step: AutopilotStep, pressure_pa: float | None,
                  temperature_c: float, errors_comm: int, mission_seq: int = 0,
-                 signing_rejects: int = 0) -> list[Any]:
+                 signing_rejects: int = 0, *, faults: int = 0, invalid_samples: int = 0,
+                 time_resets: int = 0, mission_total: int = NO_MISSION_TOTAL) -> list[Any]:
+        """The streams due at ``time_usec``. MISSION_CURRENT carries ``mission_seq`` and
+        ``mission_total`` (items after home; NO_MISSION_TOTAL without a mission)."""
         mav, out = self.mav, []
         ms = usec_to_boot_ms(time_usec)
         ids = STREAM_IDS
         est, ref = step.estimate, step.reference
         if self._due(ids["SYS_STATUS"], time_usec):
-            out.append(sys_status(mav, step.mode, step.failsafe, errors_comm, signing_rejects))
+            out.append(sys_status(mav, step.mode, step.failsafe, errors_comm, signing_rejects, faults,
+                                  invalid_samples, time_resets))
         if self._due(ids["MISSION_CURRENT"], time_usec):
-            out.append(mav.mission_current_encode(mission_seq))
+            out.append(mav.mission_current_encode(mission_seq, mission_total))
         if self._due(ids["LOCAL_POSITION_NED"], time_usec) and est is not None:
             out.append(mav.local_position_ned_encode(ms, 0.0, 0.0, packable(est.depth_m), 0.0, 0.0,
                                                      packable(est.heave_rate_m_s)))

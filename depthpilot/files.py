@@ -22,20 +22,42 @@ class PersistError(OSError):
 
 
 def write_json_atomic(path: Path, doc: Any) -> None:
-    """Write ``doc`` as JSON to ``path`` durably (module docstring); raises :class:`PersistError`."""
+    """Write ``doc`` as JSON to ``path`` durably (module docstring); raises :class:`PersistError`.
+
+    If syncing the directory fails after the rename, the previous contents are put back (or the
+    new file removed) before raising, so a refused write never leaves the new document in place.
+    """
     text = json.dumps(doc, indent=2) + "\n"
+    try:
+        previous: bytes | None = path.read_bytes()
+    except OSError:
+        previous = None  # absent (or unreadable: then it is replaced, which is the point)
+    try:
+        _replace(path, text.encode("utf-8"))
+        try:
+            _fsync_dir(path.parent)
+        except OSError:
+            with contextlib.suppress(OSError):
+                if previous is None:
+                    path.unlink()
+                else:
+                    _replace(path, previous)
+            raise
+    except OSError as exc:
+        raise PersistError(f"{path}: cannot write: {exc.strerror or exc}") from None
+
+
+def _replace(path: Path, data: bytes) -> None:
+    """Write ``data`` to a temporary file beside ``path``, fsync it and rename it over ``path``."""
     tmp: str | None = None
     try:
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
         tmp = None
-        _fsync_dir(path.parent)
-    except OSError as exc:
-        raise PersistError(f"{path}: cannot write: {exc.strerror or exc}") from None
     finally:
         if tmp is not None:
             with contextlib.suppress(OSError):

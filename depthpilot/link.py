@@ -157,6 +157,7 @@ class MavEndpoint:
         self.transport = transport
         self.mav: mavlink.MAVLink = encoder(sysid, compid, file=transport)
         self.parser = FrameParser(encoder(sysid, compid), datagrams=transport.datagrams)
+        self._pending: collections.deque[Any] = collections.deque()
         if signing_key is not None:
             from depthpilot.signing import enable_signing
 
@@ -185,14 +186,21 @@ class MavEndpoint:
         return self.transport.wait(timeout_s, spin_s=spin_s)
 
     def poll(self) -> Iterator[Any]:
-        """Yield every complete, valid message available now; count and drop the rest."""
+        """Yield every complete, valid message available now; count and drop the rest.
+
+        The caller may stop early (a time budget): what was parsed and not yet yielded stays
+        queued for the next call, nothing is lost.
+        """
+        pending = self._pending
         parse = self.parser.parse
         recv = self.transport.recv
         while True:
+            while pending:
+                yield pending.popleft()
             data = recv()
             if data is None:
                 return
-            yield from parse(data)
+            pending.extend(parse(data))
 
     def close(self) -> None:
         self.transport.close()

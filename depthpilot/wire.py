@@ -254,6 +254,12 @@ UNKNOWN_CURRENT = -1
 UINT16_MAX = 0xFFFF
 """Where SYS_STATUS error counters saturate."""
 
+MAX_PRESSURE_HPA = 1.2e6
+"""Largest HIL_SENSOR.abs_pressure taken as a reading (hPa): ~11,900 m of sea water, deeper than
+any ocean. Non-finite, negative or larger values are dropped and counted by the autopilot."""
+MAX_HIL_TIME_USEC = 2**53
+"""Largest HIL_SENSOR.time_usec taken as a time (~285 years; beyond it microseconds are no longer
+exact as float seconds). A later stamp is garbage: the message is dropped and counted."""
 HIL_SENSOR_ABS_PRESSURE = mavlink.HIL_SENSOR_UPDATED_ABS_PRESSURE
 HIL_SENSOR_TEMPERATURE = mavlink.HIL_SENSOR_UPDATED_TEMPERATURE
 HIL_SENSOR_RESET = mavlink.HIL_SENSOR_UPDATED_RESET

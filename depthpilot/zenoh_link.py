@@ -9,6 +9,7 @@ losing frames (a lockstep run stays deterministic either way).
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import json
 import time
@@ -61,22 +62,44 @@ def ground_options(listen: Sequence[str] = (), connect: Sequence[str] | None = N
     return ZenohOptions(listen=tuple(listen), connect=tuple(connect), config_file=config_file)
 
 
+def _config(options: ZenohOptions) -> zenoh.Config:
+    conf = zenoh.Config.from_file(str(options.config_file)) if options.config_file else zenoh.Config()
+    if options.config_file is None:
+        conf.insert_json5("mode", json.dumps(options.mode))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+    elif options.mode == "router":
+        conf.insert_json5("mode", json.dumps("router"))  # the router command is always a router
+    if options.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
+    if options.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(options.connect)))
+    return conf
+
+
 def open_session(options: ZenohOptions) -> zenoh.Session:
-    """Open a Zenoh session; multicast scouting is off unless the config file turns it on."""
+    """Open a Zenoh session; multicast scouting is off unless the config file turns it on.
+
+    Without listen endpoints a peer keeps Zenoh's default (tcp/[::]:0, an ephemeral port on every
+    interface): peers behind a router reach each other through these (docs/security.md).
+    """
     try:
-        conf = zenoh.Config.from_file(str(options.config_file)) if options.config_file else zenoh.Config()
-        if options.config_file is None:
-            conf.insert_json5("mode", json.dumps(options.mode))
-            conf.insert_json5("scouting/multicast/enabled", "false")
-        elif options.mode == "router":
-            conf.insert_json5("mode", json.dumps("router"))  # the router command is always a router
-        if options.listen:
-            conf.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
-        if options.connect:
-            conf.insert_json5("connect/endpoints", json.dumps(list(options.connect)))
-        return zenoh.open(conf)
+        return zenoh.open(_config(options))
     except zenoh.ZError as exc:
         raise ZenohLinkError(f"zenoh: {exc}") from None
+
+
+def listen_endpoints(options: ZenohOptions) -> list[str]:
+    """The endpoints a session opened with ``options`` listens on (Zenoh's per-mode defaults
+    resolved), e.g. for a router started from a config file to print them."""
+    try:
+        conf = _config(options)
+        mode = json.loads(conf.get_json("mode") or '"peer"')
+        endpoints = json.loads(conf.get_json("listen/endpoints") or "[]")
+    except (zenoh.ZError, ValueError) as exc:
+        raise ZenohLinkError(f"zenoh: {exc}") from None
+    if isinstance(endpoints, dict):
+        endpoints = endpoints.get(mode, [])
+    return [str(e) for e in endpoints]
 
 
 class _Writer:
@@ -112,6 +135,7 @@ class ZenohVehicleEndpoint:
             key_mavlink_in(sysid), zenoh.handlers.FifoChannel(4096))
         self.token = self.session.liveliness().declare_token(key_alive(sysid))
         self._parser = _parser(signing_key)
+        self._pending: collections.deque[Any] = collections.deque()
         if signing_key is not None:
             enable_signing(self.mav, signing_key)
 
@@ -129,11 +153,15 @@ class ZenohVehicleEndpoint:
         self.mav.send(msg)
 
     def poll(self) -> Iterator[Any]:
+        """Messages received so far; stopping early leaves the rest queued (MavEndpoint.poll)."""
+        pending = self._pending
         while True:
+            while pending:
+                yield pending.popleft()
             sample = self.subscriber.try_recv()
             if sample is None:
                 return
-            yield from self._parser.parse(sample.payload.to_bytes())
+            pending.extend(self._parser.parse(sample.payload.to_bytes()))
 
     def close(self) -> None:
         for entity in (self.token, self.subscriber, self.publisher):

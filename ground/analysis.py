@@ -1,6 +1,8 @@
 """Flight analysis for ``depthpilot-ground analyze``: metrics from decoded streams (pure numpy, no I/O).
 
-Input: ``streams`` maps a stream name to columns (equal-length arrays). Used when present:
+Input: ``streams`` maps a stream name to columns (equal-length arrays) of one flight: one boot
+of a log (:func:`ground.logread.split_log`), as rows of several boots sorted by time would mix.
+Used when present:
 
 * ``ctrl``: ``time_usec`` (simulated) and the fields of :data:`depthpilot.debug_arrays.CTRL`
   (the estimator covariance diagonal ``var_*`` optional), and a ``wall_time_s`` arrival time

@@ -1,4 +1,8 @@
-"""``depthpilot-ground analyze LOG.tlog [...]``: metrics, side-by-side table, JSON/CSV, plots."""
+"""``depthpilot-ground analyze LOG.tlog [...]``: metrics, side-by-side table, JSON/CSV, plots.
+
+Each boot of a log (:func:`ground.logread.split_log`) is its own flight, named ``<log>#1``,
+``<log>#2``...; a log of one boot keeps the log's name.
+"""
 
 from __future__ import annotations
 
@@ -9,13 +13,14 @@ from pathlib import Path
 from typing import Any
 
 from ground.analysis import FlightReport, analyze_flight, compare, to_csv_rows, to_json
-from ground.tlog_reader import TlogError, read_tlog
+from ground.logread import split_log
+from ground.tlog_reader import TlogError, lost_warning, read_tlog
 from ground.vehicle import GroundError
 
 
 def analyze_logs(paths: list[Path], *, hf_cutoff_hz: float = 1.0, show_progress: bool = True,
                  plot_dir: Path | None = None) -> list[FlightReport]:
-    """Read and analyse each log (warnings about damage go to stderr, one line each)."""
+    """Read and analyse each log, one report per boot (warnings go to stderr, one line each)."""
     from rich.console import Console
     from rich.progress import BarColumn, DownloadColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -37,19 +42,27 @@ def analyze_logs(paths: list[Path], *, hf_cutoff_hz: float = 1.0, show_progress:
                 data = read_tlog(path, progress=advance)
             except TlogError as exc:
                 raise GroundError(str(exc)) from None
-            for warning in data.warnings:
+            boots = split_log(data)
+            split = len(boots) > 1
+            file_lost = lost_warning(data.lost_by_sender) if split else None
+            lines = [w for w in data.warnings if w != file_lost]
+            if split:
+                lines.append(f"log holds {len(boots)} boots: analysed separately")
+                lines += [f"#{b.index}: {line}" for b in boots if (line := lost_warning(b.lost_by_sender))]
+            for warning in lines:
                 console.print(f"[yellow]warning[/yellow] {path}: {warning}", highlight=False)
-            report = analyze_flight(data.streams, name=name, counts=data.counts, lost_frames=data.lost_frames,
-                                    duration_s=data.duration_s, warnings=data.warnings,
-                                    hf_cutoff_hz=hf_cutoff_hz)
-            reports.append(report)
-            if plot_dir is not None:
-                from ground.plots import plot_log
+            for boot in boots:
+                boot_name = f"{name}#{boot.index}" if split else name
+                reports.append(analyze_flight(boot.streams, name=boot_name, counts=boot.counts,
+                                              lost_frames=boot.lost_frames, duration_s=boot.duration_s,
+                                              warnings=boot.warnings, hf_cutoff_hz=hf_cutoff_hz))
+                if plot_dir is not None:
+                    from ground.plots import plot_log
 
-                try:
-                    plot_log(data.streams, plot_dir, name)
-                except ValueError as exc:
-                    console.print(f"[yellow]warning[/yellow] {exc}")
+                    try:
+                        plot_log(boot.streams, plot_dir, boot_name)
+                    except ValueError as exc:
+                        console.print(f"[yellow]warning[/yellow] {exc}")
     return reports
 
 

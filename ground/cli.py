@@ -38,13 +38,14 @@ def _keygen(args: argparse.Namespace) -> int:
 def _router(args: argparse.Namespace) -> int:
     import threading
 
-    from depthpilot.zenoh_link import ZenohOptions, open_session
+    from depthpilot.zenoh_link import ZenohOptions, listen_endpoints, open_session
 
     # A config file keeps its own endpoints unless --listen is given; the mode is always router.
     listen = args.listen or ([] if args.zenoh_config else [ZENOH_LISTEN_DEFAULT])
-    session = open_session(ZenohOptions(listen=tuple(listen), connect=tuple(args.connect or ()),
-                                        config_file=args.zenoh_config, mode="router"))
-    where = ", ".join(listen) if listen else f"the endpoints of {args.zenoh_config}"
+    options = ZenohOptions(listen=tuple(listen), connect=tuple(args.connect or ()),
+                           config_file=args.zenoh_config, mode="router")
+    session = open_session(options)
+    where = ", ".join(listen_endpoints(options)) or "no endpoint"
     print(f"zenoh router listening on {where} (Ctrl-C to stop)", flush=True)
     stop = threading.Event()
     try:

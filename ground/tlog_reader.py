@@ -44,7 +44,7 @@ from depthpilot.frames import (
 )
 from depthpilot.wire import usec_to_s
 
-__all__ = ["WANTED_TYPES", "TlogData", "TlogError", "read_tlog"]
+__all__ = ["WANTED_TYPES", "TlogData", "TlogError", "lost_warning", "read_tlog", "sequence_gaps", "type_counts"]
 
 
 WANTED_TYPES = ("DEBUG_FLOAT_ARRAY", "LOCAL_POSITION_NED", "POSITION_TARGET_LOCAL_NED",
@@ -79,8 +79,9 @@ class TlogData:
     'DEBUG_FLOAT_ARRAY' (other names) and each other decoded type by its MAVLink name; every
     requested key is present, possibly with zero rows. Columns: ``wall_time_s`` (receive time,
     s since the epoch, float64; NaN where the record's timestamp was implausible), ``sysid``,
-    ``compid``, then the message's fields under their MAVLink names (arrays as 2-D columns, text
-    as str arrays); 'ctrl' and 'sim_truth' replace ``data`` by their layout's field names
+    ``compid``, ``record`` (the row's position in :attr:`records`, increasing), then the
+    message's fields under their MAVLink names (arrays as 2-D columns, text as str arrays);
+    'ctrl' and 'sim_truth' replace ``data`` by their layout's field names
     (:data:`depthpilot.debug_arrays.CTRL`, :data:`~depthpilot.debug_arrays.SIM_TRUTH`).
     """
 
@@ -106,6 +107,11 @@ class TlogData:
     duration_s: float
     """Span of the plausible receive times."""
     warnings: list[str] = field(default_factory=list)
+    records: dict[str, np.ndarray] = field(default_factory=dict)
+    """Every good frame (decoded or not), in file order: ``msg_id`` (int32), ``sysid``, ``compid``,
+    ``seq`` (uint8) and ``wall_time_us`` (int64 receive time, us since the epoch; -1 where
+    implausible); what a boot split (:func:`ground.logread.split_log`) needs to cut counts,
+    sequence gaps and durations."""
 
 
 @dataclass(frozen=True)
@@ -378,8 +384,11 @@ def _split_debug_arrays(cols: dict[str, np.ndarray], streams: dict[str, dict[str
     streams["DEBUG_FLOAT_ARRAY"] = {k: v[other] for k, v in cols.items()}
 
 
-def _sequence_gaps(seq: np.ndarray, sender: np.ndarray) -> dict[tuple[int, int], int]:
-    """Frames missing from each sender's sequence numbers (modulo 256), in file order."""
+def sequence_gaps(seq: np.ndarray, sender: np.ndarray) -> dict[tuple[int, int], int]:
+    """Frames missing from each sender's sequence numbers (modulo 256), in file order.
+
+    ``sender`` is ``sysid << 8 | compid`` of each frame.
+    """
     if seq.size == 0:
         return {}
     order = np.argsort(sender, kind="stable")
@@ -390,6 +399,25 @@ def _sequence_gaps(seq: np.ndarray, sender: np.ndarray) -> dict[tuple[int, int],
     lost = np.zeros(len(senders), dtype=np.int64)
     np.add.at(lost, np.searchsorted(senders, s[1:]), gaps)
     return {(int(x) >> 8, int(x) & 0xFF): int(v) for x, v in zip(senders, lost, strict=True)}
+
+
+def type_counts(msg_id: np.ndarray) -> dict[str, int]:
+    """Frames per MAVLink type name ('UNKNOWN_<id>' outside the dialect) of the ids ``msg_id``."""
+    ids, cnt = np.unique(msg_id, return_counts=True)
+    counts = {}
+    for i, c in zip(ids, cnt, strict=True):
+        layout = _layout(int(i))
+        counts[layout.name if layout else f"UNKNOWN_{int(i)}"] = int(c)
+    return counts
+
+
+def lost_warning(lost_by_sender: dict[tuple[int, int], int]) -> str | None:
+    """The warning line about sequence gaps (None without any)."""
+    lost = sum(lost_by_sender.values())
+    if not lost:
+        return None
+    worst = ", ".join(f"{s[0]}/{s[1]}: {v}" for s, v in sorted(lost_by_sender.items()) if v)
+    return f"{lost} frame(s) lost per MAVLink sequence gaps (sysid/compid: {worst})"
 
 
 def read_tlog(path: str | Path, *, progress: Callable[[int, int], None] | None = None,
@@ -454,15 +482,15 @@ def read_tlog(path: str | Path, *, progress: Callable[[int, int], None] | None =
     start_time_s = float(usec_to_s(float(valid_ts.min())))
     duration_s = float(usec_to_s(float(valid_ts.max() - valid_ts.min())))
 
-    # Counts and sequence gaps over the good frames.
+    # Counts and sequence gaps over the good frames; the per-frame table of the good frames.
     gid = msg_id[good]
-    ids, cnt = np.unique(gid, return_counts=True)
-    counts = {}
-    for i, c in zip(ids, cnt, strict=True):
-        layout = _layout(int(i))
-        counts[layout.name if layout else f"UNKNOWN_{int(i)}"] = int(c)
-    lost_by_sender = _sequence_gaps(seq[good], sysid[good].astype(np.int64) << 8 | compid[good])
+    counts = type_counts(gid)
+    lost_by_sender = sequence_gaps(seq[good], sysid[good].astype(np.int64) << 8 | compid[good])
     lost = sum(lost_by_sender.values())
+    records: dict[str, np.ndarray] = {"msg_id": gid.astype(np.int32), "sysid": sysid[good].astype(np.uint8),
+               "compid": compid[good].astype(np.uint8), "seq": seq[good].astype(np.uint8),
+               "wall_time_us": np.where(plausible, ts_us, -1)[good]}
+    record_of = np.cumsum(good) - 1  # position of each good frame in ``records``
 
     streams: dict[str, dict[str, np.ndarray]] = {}
     for mid, layout in wanted.items():
@@ -473,7 +501,8 @@ def read_tlog(path: str | Path, *, progress: Callable[[int, int], None] | None =
         if len(parts) > 1:
             o = np.argsort(idx, kind="stable")
             idx, pay = idx[o], pay[o]
-        cols = {"wall_time_s": wall_time_s[idx], "sysid": sysid[idx], "compid": compid[idx]}
+        cols = {"wall_time_s": wall_time_s[idx], "sysid": sysid[idx], "compid": compid[idx],
+                "record": record_of[idx]}
         cols.update(_columns(layout, pay))
         if layout.name == "DEBUG_FLOAT_ARRAY":
             _split_debug_arrays(cols, streams)
@@ -491,12 +520,12 @@ def read_tlog(path: str | Path, *, progress: Callable[[int, int], None] | None =
         warnings.append(f"dropped {bad_crc} frame(s) with a bad CRC")
     if bad_ts:
         warnings.append(f"{bad_ts} record(s) with an implausible receive time (wall_time_s NaN)")
-    if lost:
-        worst = ", ".join(f"{s[0]}/{s[1]}: {v}" for s, v in sorted(lost_by_sender.items()) if v)
-        warnings.append(f"{lost} frame(s) lost per MAVLink sequence gaps (sysid/compid: {worst})")
+    lost_line = lost_warning(lost_by_sender)
+    if lost_line is not None:
+        warnings.append(lost_line)
     if progress is not None:
         progress(n, n)
     return TlogData(path=path, streams=streams, counts=counts, frames=frames, lost_frames=lost,
                     lost_by_sender=lost_by_sender, bad_crc=bad_crc, skipped_bytes=skipped,
                     skipped_regions=len(regions), bad_timestamps=bad_ts, start_time_s=start_time_s,
-                    duration_s=duration_s, warnings=warnings)
+                    duration_s=duration_s, warnings=warnings, records=records)

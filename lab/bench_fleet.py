@@ -22,7 +22,7 @@ from depthpilot.zenoh_link import ground_options
 from ground.recorder import record_tlog
 from ground.tlog_reader import read_tlog
 from ground.vehicle import discover
-from lab.stack import Stack, StackConfig, free_tcp_port
+from lab.stack import LineReader, Stack, StackConfig, StackError, free_tcp_port, stop_process
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
@@ -43,7 +43,9 @@ def run_fleet(vehicles: int, duration_s: float, out_dir: Path) -> dict[str, Any]
     stacks: list[Stack] = []
     try:
         assert router.stdout is not None
-        router.stdout.readline()
+        line = LineReader(router.stdout, "router").readline(30)  # printed once it listens
+        if not line or "listening" not in line:
+            raise StackError(f"the router did not start within 30 s: {line!r}")
         for sysid in range(1, vehicles + 1):
             stack = Stack(StackConfig(zenoh_connect=f"tcp/127.0.0.1:{port}",
                                       sitl_args=("--preset", "paper", "--speed", "1"),
@@ -54,8 +56,9 @@ def run_fleet(vehicles: int, duration_s: float, out_dir: Path) -> dict[str, Any]
             stack.start()
         options = ground_options(connect=[f"tcp/127.0.0.1:{port}"])
         deadline = time.monotonic() + 60
-        while len(discover(options, timeout_s=1.0)) < vehicles and time.monotonic() < deadline:
-            pass
+        while len(discover(options, timeout_s=1.0)) < vehicles:  # each call waits up to 1 s
+            if time.monotonic() > deadline:
+                raise StackError(f"not all {vehicles} vehicles came up within 60 s")
         pids = {"router": [router.pid], "autopilot": [s.autopilot.pid for s in stacks if s.autopilot],
                 "sitl": [s.sitl.pid for s in stacks if s.sitl], "ground": [os.getpid()]}
         cpu0 = {k: sum(_cpu_s(p) for p in v) for k, v in pids.items()}
@@ -67,8 +70,7 @@ def run_fleet(vehicles: int, duration_s: float, out_dir: Path) -> dict[str, Any]
     finally:
         for stack in stacks:
             stack.close()
-        router.terminate()
-        router.wait(10)
+        stop_process(router, timeout_s=10)
     data = read_tlog(path)
     ctrl = data.streams.get("ctrl", {})
     per_vehicle = {}

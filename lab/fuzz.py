@@ -141,10 +141,14 @@ class Harness:
         endpoint, transport = ((self.sim_link, self.sim_transport) if link == "sim"
                                else (self.link, self.gcs_transport))
         before = endpoint.frames_in
+        faults = self.app.faults
         transport.inject(data)
         start = time.perf_counter_ns()
         self.app.run_once(0.0)
         self.handle_ns.append(time.perf_counter_ns() - start)
+        if self.app.faults != faults:  # caught by the app's fault net: still a bug to report
+            assert self.app.last_fault is not None
+            raise self.app.last_fault
         return endpoint.frames_in - before
 
     def feed_all(self, frames: Sequence[Frame]) -> int:

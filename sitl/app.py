@@ -70,6 +70,10 @@ class SitlStats:
     jitter_ns: list[int] = field(default_factory=list)
     exchanges: int = 0
     timeouts: int = 0
+    invalid_controls: int = 0
+    """Answers whose heave control was not finite or outside [-1, 1] (applied as 0, or clipped)."""
+    faults: int = 0
+    """Exceptions caught while handling a received message (0 unless there is a bug)."""
     sim_s: float = 0.0
     wall_s: float = 0.0
 
@@ -82,6 +86,8 @@ class SitlStats:
             "rtf": self.sim_s / self.wall_s if self.wall_s > 0 else math.nan,
             "exchanges": self.exchanges,
             "actuator_timeouts": self.timeouts,
+            "invalid_controls": self.invalid_controls,
+            "faults": self.faults,
             "step_latency_us_p50": float(np.percentile(lat, 50)) if lat.size else math.nan,
             "step_latency_us_p99": float(np.percentile(lat, 99)) if lat.size else math.nan,
             "jitter_us_p50": float(np.percentile(jit, 50)) if jit.size else math.nan,
@@ -162,12 +168,23 @@ class SitlApp:
         self._send_all(mav.debug_float_array_encode(t_usec, SIM_TRUTH.wire_name, SIM_TRUTH.array_id, data))
 
     def _take_answer(self, msg: Any, t_usec: int) -> bool:
-        if msg.get_type() != "HIL_ACTUATOR_CONTROLS":
+        """Whether ``msg`` is the lockstep answer to ``t_usec``; if so, take its heave command.
+
+        Never raises: a malformed message is counted as a fault and ignored (docs/protocol.md).
+        """
+        try:
+            if msg.get_type() != "HIL_ACTUATOR_CONTROLS":
+                return False
+            if msg.time_usec != t_usec:
+                return False  # an answer to an older request (e.g. from before a restart)
+            raw = msg.controls[HEAVE_CHANNEL]
+            if not -1.0 <= raw <= 1.0:  # also NaN
+                self.stats.invalid_controls += 1
+            self.command = wire_control_to_normalized(raw)
+            return True
+        except Exception:
+            self.stats.faults += 1
             return False
-        if msg.time_usec != t_usec:
-            return False  # an answer to an older request (e.g. from before a restart)
-        self.command = wire_control_to_normalized(msg.controls[HEAVE_CHANNEL])
-        return True
 
     def _await_answer(self, t_usec: int, sent_ns: int) -> bool:
         """Lockstep wait for the answer to ``t_usec``; False on timeout."""

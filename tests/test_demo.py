@@ -1,7 +1,12 @@
-"""The README's main job: `depthpilot-ground demo` end to end, and its cleanup on Ctrl-C."""
+"""The README's main job: `depthpilot-ground demo` end to end, and its cleanup on Ctrl-C.
+
+The demo runs in its own session (process group): whatever way a test ends, the group is killed,
+so its SITL and autopilot cannot outlive it even when the demo itself was killed.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import subprocess
 import sys
@@ -13,12 +18,30 @@ import pytest
 from depthpilot.wire import Mode
 from ground.logread import read_flight
 from ground.tlog_reader import read_tlog
+from lab.stack import LineReader, stop_process
 
 
 def _children_of(pid: int) -> list[int]:
     out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True,
-                         check=False).stdout
+                         check=False, timeout=30).stdout
     return [int(x) for x in out.split()]
+
+
+def _demo(*args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, "-m", "ground", "demo", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def _end(proc: subprocess.Popen[str]) -> None:
+    """Ctrl-C first (the demo's own cleanup), then SIGKILL to its whole process group."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(15)
+    stop_process(proc, kill=True, group=True)
+    for stream in (proc.stdout, proc.stderr):
+        if stream is not None:
+            stream.close()
 
 
 def _alive(pids: list[int]) -> list[int]:
@@ -33,12 +56,18 @@ def _alive(pids: list[int]) -> list[int]:
     return alive
 
 
+@pytest.mark.timeout(240)  # the flight is bounded at 200 s below (13 s idle)
 @pytest.mark.parametrize("controller", ["asmc", "sta"])
 def test_demo_flies_logs_and_analyses(tmp_path: Path, controller: str) -> None:
     out = tmp_path / "demo"
-    proc = subprocess.run([sys.executable, "-m", "ground", "demo", "--out", str(out),
-                           "--controller", controller],
-                          capture_output=True, text=True, timeout=300, check=False)
+    demo = _demo("--out", str(out), "--controller", controller)
+    try:
+        stdout, stderr = demo.communicate(timeout=200)
+    except subprocess.TimeoutExpired:
+        pytest.fail("the demo did not finish within 200 s")
+    finally:
+        _end(demo)
+    proc = subprocess.CompletedProcess(demo.args, demo.returncode, stdout, stderr)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "mission complete" in proc.stdout and "frames_lost" in proc.stdout
     assert (out / "demo.png").stat().st_size > 20_000
@@ -55,17 +84,23 @@ def test_demo_flies_logs_and_analyses(tmp_path: Path, controller: str) -> None:
 
 def test_demo_ctrl_c_leaves_no_process(tmp_path: Path) -> None:
     proc = subprocess.Popen([sys.executable, "-m", "ground", "demo", "--out", str(tmp_path / "d")],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    seen: list[int] = []
-    deadline = time.monotonic() + 60
-    assert proc.stdout is not None
-    for line in proc.stdout:  # wait until the flight is under way, then interrupt
-        seen = sorted(set(seen) | set(_children_of(proc.pid)))
-        if "mission started" in line or time.monotonic() > deadline:
-            break
-    children = _children_of(proc.pid)
-    assert len(children) >= 2  # SITL and autopilot
-    proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=60)
-    assert proc.returncode != 0
-    assert _alive(children + seen) == []
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        seen: list[int] = []
+        deadline = time.monotonic() + 60
+        assert proc.stdout is not None
+        lines = LineReader(proc.stdout, "demo")
+        while time.monotonic() < deadline:  # wait until the flight is under way, then interrupt
+            line = lines.readline(max(0.0, deadline - time.monotonic()))
+            seen = sorted(set(seen) | set(_children_of(proc.pid)))
+            if not line or "mission started" in line:  # "": the demo ended; None: the deadline
+                break
+        children = _children_of(proc.pid)
+        assert len(children) >= 2  # SITL and autopilot
+        proc.send_signal(signal.SIGINT)
+        proc.wait(60)
+        assert proc.returncode != 0
+        # What is checked is the demo's own cleanup: _end's SIGKILL of the group comes after.
+        assert _alive(children + seen) == []
+    finally:
+        _end(proc)

@@ -1,5 +1,9 @@
 """Injected faults end to end: sensor spikes gated, dropout -> failsafe on time, and a tlog that
-survives SIGKILL of the ground process. Real processes, free ports, waits on conditions."""
+survives SIGKILL of the ground process. Real processes, free ports, waits on conditions.
+
+The fault times are checked in simulated time (telemetry ``time_usec``, lockstep), which load
+cannot shift; every datagram of a flight reaches the collector because its receive buffer holds
+the whole flight (lab/collect.py)."""
 
 from __future__ import annotations
 
@@ -16,7 +20,7 @@ import pytest
 from depthpilot.debug_arrays import CTRL, SIM_TRUTH
 from ground.tlog_reader import read_tlog
 from lab.collect import MavCollector
-from lab.stack import Stack, StackConfig, free_tcp_port, free_udp_port
+from lab.stack import LineReader, Stack, StackConfig, free_tcp_port, free_udp_port, stop_process
 
 FLY = ("--preset", "paper", "--arm", "--mode", "auto", "--mission", "paper", "--controller", "asmc",
        "--estimator", "kalman", "--telemetry-hz", "100")
@@ -31,23 +35,31 @@ def collector() -> Iterator[tuple[MavCollector, int]]:
 
 
 def _fly_with_faults(col: MavCollector, port: int, faults_toml: str, tmp_path: Path, seconds: float,
-                     autopilot_toml: str = "") -> tuple:
+                     failsafe_toml: str = "") -> tuple:
+    """Fly in lockstep with ``faults_toml`` ([[sitl.sensor.faults]]) and ``failsafe_toml`` (keys of
+    [autopilot.failsafe]). The two wall-clock watchdogs (autopilot link 0.5 s, simulator actuator
+    1 s) are set to 60 s: a process kept off the CPU that long by a loaded machine would otherwise
+    raise a failsafe that no injected fault caused (tests/test_stack_e2e.py covers the watchdogs)."""
     config = tmp_path / "faults.toml"
-    config.write_text("[sitl.sensor]\nnoise_depth_m = 0.02\n" + faults_toml + autopilot_toml)
+    config.write_text("[sitl.sensor]\nnoise_depth_m = 0.02\n" + faults_toml
+                      + "[autopilot.failsafe]\nlink_timeout_s = 60.0\n" + failsafe_toml)
     cfg = StackConfig(gcs_port=port, sitl_args=("--preset", "paper", "--config", str(config), "--speed", "0",
-                                                "--duration", str(seconds), "--truth-rate", "100"),
+                                                "--duration", str(seconds), "--truth-rate", "100",
+                                                "--actuator-timeout", "60"),
                       autopilot_args=(*FLY, "--config", str(config)))
     with Stack(cfg) as stack:
         stack.start()
-        while stack.sitl is not None and stack.sitl.poll() is None:
-            col.pump(0.05)
-        stack.wait_sitl(30)
-        while col.pump(0.3):
-            pass
+        col.pump_while(lambda: stack.sitl is not None and stack.sitl.poll() is None, 90)
+        stack.wait_sitl(10)
+        col.drain()
+        stack.close()  # the autopilot's stderr is complete once it has exited
+        autopilot_stderr = stack.output(stack.autopilot)[1]
     ctrl = {m.time_usec: CTRL.decode(m.data) for m in col.of_type("DEBUG_FLOAT_ARRAY") if m.name == CTRL.name}
     truth = {m.time_usec: SIM_TRUTH.decode(m.data) for m in col.of_type("DEBUG_FLOAT_ARRAY")
              if m.name == SIM_TRUTH.name}
     times = np.array(sorted(set(ctrl) & set(truth)))
+    assert times.size, (f"no telemetry to check: {len(ctrl)} ctrl and {len(truth)} truth rows of "
+                        f"{len(col.messages)} messages; autopilot stderr: {autopilot_stderr[-1500:]}")
     est = np.array([ctrl[t]["depth_est_m"] for t in times])
     true = np.array([truth[t]["depth_m"] for t in times])
     failsafe = np.array([ctrl[t]["failsafe"] for t in times])
@@ -83,7 +95,7 @@ def test_stuck_sensor_triggers_the_failsafe(collector: tuple[MavCollector, int],
     col, port = collector
     t, _, _, failsafe = _fly_with_faults(col, port, (
         '[[sitl.sensor.faults]]\nkind = "stuck"\nstart_s = 10.0\nstop_s = 12.0\n'), tmp_path, 20.0,
-        "[autopilot.failsafe]\nstuck_timeout_s = 0.3\n")
+        "stuck_timeout_s = 0.3\n")
     raised = t[np.argmax(failsafe > 0)]
     cleared = t[(t > raised) & (failsafe == 0)][0]
     assert raised == pytest.approx(10.3, abs=0.021)  # last change at 9.99 s + 0.3 s
@@ -105,18 +117,21 @@ def test_tlog_survives_sigkill_of_the_ground(tmp_path: Path) -> None:
             deadline = time.monotonic() + 60
             while (not path.exists() or path.stat().st_size < 60_000) and time.monotonic() < deadline:
                 time.sleep(0.05)  # polling a condition (file growth), not synchronizing on time
-            assert path.stat().st_size >= 60_000
+            assert path.exists() and path.stat().st_size >= 60_000
             killed_at = time.time()
             logger.send_signal(signal.SIGKILL)
             logger.wait(10)
         finally:
-            if logger.poll() is None:
-                logger.kill()
+            stop_process(logger, kill=True)
     data = read_tlog(path)
     assert data.frames > 500 and data.bad_crc == 0
     last_s = float(np.nanmax(np.concatenate([s["wall_time_s"] for s in data.streams.values()
                                              if len(s.get("wall_time_s", ()))])))
-    assert killed_at - last_s < 0.1  # at most the last 100 ms missing
+    # At most the last 100 ms missing: the writer flushes every 50 ms (TlogWriter.flush_s), plus
+    # 50 ms for the frame in flight. Not widened for load: the clocks compared are the logger's own
+    # receive stamps and the kill, and what delays the logger is the product under test; a late
+    # observer (this process) kills later, which can only shorten the gap.
+    assert killed_at - last_s < 0.1, f"{killed_at - last_s:.3f} s of log lost to SIGKILL"
 
 
 def _grows(path: Path, by_bytes: int, timeout_s: float) -> bool:
@@ -141,7 +156,13 @@ def test_router_restart_logging_continues_and_the_gap_is_measured(tmp_path: Path
     def router() -> subprocess.Popen[str]:
         proc = subprocess.Popen([sys.executable, "-m", "ground", "router", "--listen", f"tcp/127.0.0.1:{port}"],
                                 stdout=subprocess.PIPE, text=True)
-        assert proc.stdout is not None and "listening" in proc.stdout.readline()
+        try:
+            assert proc.stdout is not None
+            line = LineReader(proc.stdout, "router").readline(30)  # printed once it listens
+            assert line is not None and "listening" in line, f"router did not start: {line!r}"
+        except BaseException:
+            stop_process(proc)
+            raise
         return proc
 
     first = router()
@@ -159,22 +180,23 @@ def test_router_restart_logging_continues_and_the_gap_is_measured(tmp_path: Path
             while discover(options, timeout_s=1.0) != [1]:
                 assert time.monotonic() < deadline
             logger = threading.Thread(target=lambda: result.append(record_tlog(
-                options, path, sysid=1, duration_s=120, stop=stop.is_set)))
+                options, path, sysid=1, duration_s=120, stop=stop.is_set)), daemon=True)
             logger.start()
-            assert _grows(path, 20_000, 20)
-            first.terminate()
-            first.wait(10)
-            killed = time.time()
-            assert _grows(path, 10_000, 20)  # the peers keep talking (Zenoh meshes them) or reconnect
-            second = router()
-            assert _grows(path, 10_000, 20)
-            stop.set()
-            logger.join(30)
+            try:
+                assert _grows(path, 20_000, 20)
+                first.terminate()
+                first.wait(10)
+                killed = time.time()
+                assert _grows(path, 10_000, 20)  # the peers keep talking (Zenoh meshes them) or reconnect
+                second = router()
+                assert _grows(path, 10_000, 20)
+            finally:  # the recording ends with the test, passed or failed
+                stop.set()
+                logger.join(30)
+            assert not logger.is_alive(), "the recording did not stop within 30 s"
     finally:
         for proc in (first, second):
-            if proc is not None and proc.poll() is None:
-                proc.terminate()
-                proc.wait(10)
+            stop_process(proc, timeout_s=10)
     data = read_tlog(path)
     wall = np.sort(np.concatenate([s["wall_time_s"] for s in data.streams.values()
                                    if len(s.get("wall_time_s", ()))]))

@@ -18,7 +18,7 @@ from depthpilot.zenoh_link import ground_options
 from ground.logread import read_flight
 from ground.recorder import BackgroundRecording
 from ground.vehicle import GroundError, VehicleClient, discover
-from lab.stack import Stack, StackConfig, free_tcp_port
+from lab.stack import LineReader, Stack, StackConfig, free_tcp_port, stop_process
 
 PAPER = ("--preset", "paper")
 
@@ -32,11 +32,10 @@ def ground(port: int, *args: str, timeout: float = 60) -> subprocess.CompletedPr
 def live_stack() -> Iterator[tuple[Stack, int]]:
     port = free_tcp_port()
     cfg = StackConfig(zenoh_port=port, sitl_args=(*PAPER, "--speed", "1"), autopilot_args=PAPER)
-    stack = Stack(cfg)
-    stack.start()
-    _wait_for_vehicle(port)
-    yield stack, port
-    stack.close()
+    with Stack(cfg) as stack:  # closed even when the vehicle never comes up
+        stack.start()
+        _wait_for_vehicle(port)
+        yield stack, port
 
 
 def _wait_for_vehicle(port: int, sysid: int = 1, timeout_s: float = 30.0) -> None:
@@ -83,6 +82,7 @@ def test_no_vehicle_is_one_line_and_nonzero() -> None:
     assert proc.returncode == 1 and proc.stderr.strip() == "depthpilot-ground: no vehicle found"
 
 
+@pytest.mark.timeout(300)  # its own bounded waits: 10 + 30 + 120 (simulator) + 60 + 120 (mavlogdump)
 def test_sixty_second_log_has_no_gaps_and_mavlogdump_reads_it(tmp_path: Path) -> None:
     port = free_tcp_port()
     path = tmp_path / "run.tlog"
@@ -93,17 +93,19 @@ def test_sixty_second_log_has_no_gaps_and_mavlogdump_reads_it(tmp_path: Path) ->
         stack.start_autopilot()
         options = ground_options(connect=[f"tcp/127.0.0.1:{port}"])
         vehicle = VehicleClient(options, 1, discover_timeout_s=10)
-        recording = BackgroundRecording(options, path, sysid=1, timeout_s=120)
-        recording.start(10)
-        # The logger's subscription is declared; a round trip on the vehicle link proves the
-        # route exists before any telemetry that matters is published.
-        assert vehicle.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0.0, 0.0) == mavlink.MAV_RESULT_DENIED
-        stack.start_sitl()
-        summary = stack.wait_sitl(120)
-        recording.finish()
-        # Zenoh keeps one publisher's order: once this ACK is logged, everything before it is.
-        vehicle.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0.0, 0.0)
-        vehicle.close()
+        try:
+            recording = BackgroundRecording(options, path, sysid=1, timeout_s=120)
+            recording.start(30)
+            # The logger's subscription is declared; a round trip on the vehicle link proves the
+            # route exists before any telemetry that matters is published.
+            assert vehicle.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0.0, 0.0) == mavlink.MAV_RESULT_DENIED
+            stack.start_sitl()
+            summary = stack.wait_sitl(120)
+            recording.finish()
+            # Zenoh keeps one publisher's order: once this ACK is logged, everything before it is.
+            vehicle.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0.0, 0.0)
+        finally:
+            vehicle.close()
         logged = recording.join(60)
     assert summary["exchanges"] == 6000
     assert logged.lost == 0 and logged.bad == 0
@@ -205,7 +207,9 @@ def test_fleet_on_a_router_and_sysid_selection(tmp_path: Path) -> None:
                                f"tcp/127.0.0.1:{router_port}"], stdout=subprocess.PIPE, text=True)
     stacks = []
     try:
-        assert router.stdout is not None and "listening" in router.stdout.readline()
+        assert router.stdout is not None
+        line = LineReader(router.stdout, "router").readline(30)  # printed once it listens
+        assert line is not None and "listening" in line, f"router did not start: {line!r}"
         for sysid in (1, 2):
             cfg = StackConfig(zenoh_connect=f"tcp/127.0.0.1:{router_port}",
                               sitl_args=(*PAPER, "--speed", "1"),
@@ -226,8 +230,7 @@ def test_fleet_on_a_router_and_sysid_selection(tmp_path: Path) -> None:
     finally:
         for stack in stacks:
             stack.close()
-        router.terminate()
-        router.wait(10)
+        stop_process(router, timeout_s=10)
 
 
 def test_autopilot_restart_restores_mission_and_params_and_comes_back_disarmed(tmp_path: Path) -> None:
@@ -276,7 +279,9 @@ def test_ground_killed_mid_upload_leaves_the_old_mission(live_stack: tuple[Stack
         started = time.monotonic()
         cancel = vehicle.wait_for(lambda m: m.get_type() == "MISSION_ACK", 15)  # it retries, then gives up
         assert cancel is not None and cancel.type == mavlink.MAV_MISSION_OPERATION_CANCELLED
-        assert 4.0 < time.monotonic() - started < 10.0  # 1 s timeout x 5 retries (docs/missions.md)
+        # 1 s timeout x 5 retries on the vehicle's clock (docs/missions.md). A late observer only
+        # lengthens what is measured here, so the lower bound is exact and the upper has 5 s of slack.
+        assert 4.0 < time.monotonic() - started < 10.0
     finally:
         vehicle.close()
     back = tmp_path / "back.txt"

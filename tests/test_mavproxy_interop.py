@@ -6,6 +6,7 @@ the Zenoh ground link. Every wait is on MAVProxy's output (or a reply) with a ti
 
 from __future__ import annotations
 
+import contextlib
 import queue
 import shutil
 import subprocess
@@ -14,7 +15,7 @@ import time
 from pathlib import Path
 
 from ground.mission_files import load_mission_file
-from lab.stack import Stack, StackConfig, free_tcp_port, free_udp_port
+from lab.stack import Stack, StackConfig, free_tcp_port, free_udp_port, stop_process
 from tests.test_ground_zenoh import _cli_ok
 
 WPL = ("QGC WPL 110\n"
@@ -32,7 +33,8 @@ class MavproxyPipe:
         self.proc = subprocess.Popen(
             [exe, f"--master={master}", "--state-basedir", str(state_dir),
              "--default-modules", "wp,param,cmdlong"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1)
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1,
+            start_new_session=True)  # its own process group: close() stops whatever it started too
         self.lines: queue.Queue[str] = queue.Queue()
         threading.Thread(target=self._pump, daemon=True).start()
 
@@ -58,12 +60,10 @@ class MavproxyPipe:
         return None
 
     def close(self) -> None:
-        self.proc.terminate()
-        try:
-            self.proc.wait(5)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait(5)
+        stop_process(self.proc, group=True)
+        if self.proc.stdin is not None:
+            with contextlib.suppress(OSError):
+                self.proc.stdin.close()
 
 
 def test_mavproxy_wp_load_and_param_set(tmp_path: Path) -> None:

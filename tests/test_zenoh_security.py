@@ -29,7 +29,7 @@ import zenoh
 
 from depthpilot.zenoh_link import ground_options
 from ground.vehicle import discover
-from lab.stack import Stack, StackConfig, free_tcp_port
+from lab.stack import LineReader, Stack, StackConfig, free_tcp_port, stop_process
 
 CONFIGS = Path(__file__).parent / "zenoh_configs"
 PAPER = ("--preset", "paper")
@@ -43,7 +43,8 @@ V = "depthpilot/vehicle"
 
 def _openssl_pki(d: Path, names: tuple[str, ...]) -> None:
     def run(*args: str) -> None:
-        proc = subprocess.run(["openssl", *args], cwd=d, capture_output=True, text=True, check=False)
+        proc = subprocess.run(["openssl", *args], cwd=d, capture_output=True, text=True, check=False,
+                              timeout=60)
         assert proc.returncode == 0, f"openssl {args[0]}: {proc.stderr}"
 
     ec = ("-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes")
@@ -129,23 +130,20 @@ def write_json5(dest: Path, conf: dict) -> Path:
 @contextlib.contextmanager
 def router(config: Path, endpoint: str, log: Path) -> Iterator[subprocess.Popen[str]]:
     """``depthpilot-ground router`` with ``config``; ``--listen`` repeats the file's endpoint
-    because the router command would otherwise replace it with its tcp default."""
+    (the router would use the file's without it: tests/test_claims_router.py)."""
     with log.open("w") as err:
         proc = subprocess.Popen([sys.executable, "-m", "ground", "router", "--zenoh-config", str(config),
                                  "--listen", endpoint], stdout=subprocess.PIPE, stderr=err, text=True)
+    reader: LineReader | None = None
     try:
         assert proc.stdout is not None
-        line = proc.stdout.readline()  # printed once the session listens; "" if it died
-        assert "listening" in line, f"router did not start: {log.read_text()[-800:]}"
+        reader = LineReader(proc.stdout, "router")
+        line = reader.readline(30)  # printed once the session listens; "" if it died, None: timeout
+        assert line is not None and "listening" in line, f"router did not start: {log.read_text()[-800:]}"
         yield proc
     finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(10)
-        if proc.stdout is not None:
+        stop_process(proc, timeout_s=10)
+        if proc.stdout is not None and (reader is None or reader.join(2.0)):
             proc.stdout.close()
 
 
@@ -167,9 +165,30 @@ def done(proc: subprocess.Popen[str], timeout_s: float = 30.0) -> subprocess.Com
         out, err = proc.communicate(timeout=timeout_s)
     except subprocess.TimeoutExpired:
         proc.kill()
-        out, err = proc.communicate()
+        out, err = proc.communicate(timeout=10)
         pytest.fail(f"{proc.args!r} did not finish within {timeout_s} s: {err}")
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+
+
+@contextlib.contextmanager
+def grounds() -> Iterator[Callable[..., subprocess.Popen[str]]]:
+    """``start(config, *args)`` starts a :func:`ground`; whichever are still running when the block
+    ends (an assertion failed before their :func:`done`) are killed."""
+    started: list[subprocess.Popen[str]] = []
+
+    def start(config: Path, *args: str) -> subprocess.Popen[str]:
+        started.append(ground(config, *args))
+        return started[-1]
+
+    try:
+        yield start
+    finally:
+        for proc in started:
+            stop_process(proc, kill=True)
+            for stream in (proc.stdout, proc.stderr):
+                if stream is not None:
+                    with contextlib.suppress(OSError):
+                        stream.close()
 
 
 @dataclass
@@ -232,9 +251,10 @@ def pw_fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
 def check_roles(f: Fleet) -> None:
     """viewer: telemetry yes, commands dropped; operator: commands accepted."""
     log = f.tmp / f"viewer-{f.kind}.tlog"
-    viewer_log = ground(f.client("viewer"), "log", str(log), "--duration", "3")
-    viewer_arm = ground(f.client("viewer"), "arm")
-    logged, refused = done(viewer_log), done(viewer_arm)
+    with grounds() as start:
+        viewer_log = start(f.client("viewer"), "log", str(log), "--duration", "3")
+        viewer_arm = start(f.client("viewer"), "arm")
+        logged, refused = done(viewer_log), done(viewer_arm)
     assert logged.returncode == 0, logged.stderr
     frames = int(logged.stdout.split(":")[1].split()[0])  # "<file>: N frames in ..."
     assert frames > 0 and log.stat().st_size > 0, logged.stdout
@@ -342,14 +362,15 @@ def test_tls_mutual_authentication(tls_fleet: Fleet, tmp_path: Path) -> None:
             "foreign-root", root_ca_certificate=str(foreign / "ca.pem"),
             connect_certificate=str(certs / "operator.pem"), connect_private_key=str(certs / "operator.key")),
     }
-    good = ground(f.client("operator"), "vehicles")
-    failing = {what: ground(conf, "vehicles", "--timeout", "1") for what, conf in bad.items()}
-    found = done(good)
-    assert found.returncode == 0 and found.stdout.split() == ["1"], found.stderr
-    for what, proc in failing.items():
-        result = done(proc)
-        assert result.returncode == 1, f"{what}: {result.stdout} {result.stderr}"
-        assert "Unable to connect" in result.stderr, f"{what}: {result.stderr}"
+    with grounds() as start:
+        good = start(f.client("operator"), "vehicles")
+        failing = {what: start(conf, "vehicles", "--timeout", "1") for what, conf in bad.items()}
+        found = done(good)
+        assert found.returncode == 0 and found.stdout.split() == ["1"], found.stderr
+        for what, proc in failing.items():
+            result = done(proc)
+            assert result.returncode == 1, f"{what}: {result.stdout} {result.stderr}"
+            assert "Unable to connect" in result.stderr, f"{what}: {result.stderr}"
 
 
 def test_tls_acl_viewer_reads_operator_commands(tls_fleet: Fleet) -> None:
@@ -367,15 +388,16 @@ def test_usrpwd_authentication(pw_fleet: Fleet, tmp_path: Path) -> None:
     anonymous = write_json5(tmp_path / "anonymous.json5", {
         "mode": "client", "connect": {"endpoints": [f"tcp/127.0.0.1:{f.port}"]},
         "scouting": {"multicast": {"enabled": False}}})
-    good = ground(f.client("operator"), "vehicles")
-    failing = {"wrong password": ground(f.client("operator", "guess"), "vehicles", "--timeout", "1"),
-               "unknown user": ground(f.client("mallory", "x"), "vehicles", "--timeout", "1"),
-               "no credentials": ground(anonymous, "vehicles", "--timeout", "1")}
-    found = done(good)
-    assert found.returncode == 0 and found.stdout.split() == ["1"], found.stderr
-    for what, proc in failing.items():
-        result = done(proc)
-        assert result.returncode == 1 and "Unable to connect" in result.stderr, f"{what}: {result.stderr}"
+    with grounds() as start:
+        good = start(f.client("operator"), "vehicles")
+        failing = {"wrong password": start(f.client("operator", "guess"), "vehicles", "--timeout", "1"),
+                   "unknown user": start(f.client("mallory", "x"), "vehicles", "--timeout", "1"),
+                   "no credentials": start(anonymous, "vehicles", "--timeout", "1")}
+        found = done(good)
+        assert found.returncode == 0 and found.stdout.split() == ["1"], found.stderr
+        for what, proc in failing.items():
+            result = done(proc)
+            assert result.returncode == 1 and "Unable to connect" in result.stderr, f"{what}: {result.stderr}"
 
 
 def test_usrpwd_acl_viewer_reads_operator_commands(pw_fleet: Fleet) -> None:
