@@ -29,13 +29,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from autopilot.commands import command_ack, handle_command_long, handle_position_target
+from autopilot.commands import command_ack, handle_command, handle_position_target, whole_number
 from autopilot.config import AutopilotConfig
+from autopilot.identity import autopilot_version, home_position
 from autopilot.mission_protocol import MissionServer
 from autopilot.mission_store import MissionFileCorruptError, load_mission_file, save_mission_file, set_aside
 from autopilot.params import PARAM_MESSAGES, ParamStore, decode_param_id, handle_param_message, param_value_msg
 from autopilot.supervisor import CommandRefusedError, DepthAutopilot, Event, Failsafe, Mission, Mode, boot
-from autopilot.telemetry import TelemetryRates, TelemetryScheduler, heartbeat
+from autopilot.telemetry import (
+    STREAM_IDS,
+    TelemetryRates,
+    TelemetryScheduler,
+    available_modes,
+    current_mode,
+    heartbeat,
+    mission_current,
+    sys_status,
+)
 from depthpilot.debug_arrays import SIM_TRUTH
 from depthpilot.dialect import mavlink
 from depthpilot.files import PersistError
@@ -50,6 +60,7 @@ from depthpilot.wire import (
     HIL_SENSOR_RESET,
     MAX_HIL_TIME_USEC,
     MAX_PRESSURE_HPA,
+    MODES,
     USEC_PER_S,
     Severity,
     addressed_to,
@@ -185,6 +196,10 @@ class AutopilotApp:
         self.time_resets = 0
         """Simulator time restarts: HIL_SENSOR time going back or flagged reset (errors_count4)."""
         self._last_fault_text = -math.inf
+        self._last_mode = self.core.mode
+        """Mode of the previous control step: a change is announced by CURRENT_MODE at once."""
+        self._truth: Any = None
+        """The latest ground-truth HIL_STATE_QUATERNION forwarded (for MAV_CMD_REQUEST_MESSAGE)."""
         self._answer = self.sim.mav.hil_actuator_controls_encode(0, [0.0] * ACTUATOR_CHANNELS, 0,
                                                                  HIL_ACTUATOR_LOCKSTEP)
         self.stop = False
@@ -245,19 +260,20 @@ class AutopilotApp:
         self.sim.send(answer)
         if step is not None:
             self._announce(step.events)
+            if step.mode is not self._last_mode:
+                self._last_mode = step.mode
+                self.publish(current_mode(self.mav, step.mode))
             for seq in self.core.reached:
                 self.publish(self.mav.mission_item_reached_encode(seq))
             self.core.reached.clear()
             if self.links:
-                items = self.missions.items
-                # MISSION_CURRENT: the item flown in AUTO, else the one AUTO would start from.
-                seq = self.core.mission_seq if step.mode is Mode.AUTO else self.missions.current_seq
+                seq, total = self._mission_seq_total()
                 for out in self.telemetry.messages(t_usec, step, pressure, self._pending_temperature_c,
                                                    self.sim.bad_frames, seq,
                                                    sum(link.signing_rejects for link in self.links),
                                                    faults=self.faults, invalid_samples=self.invalid_samples,
                                                    time_resets=self.time_resets,
-                                                   mission_total=len(items) - 1 if items else NO_MISSION_TOTAL):
+                                                   mission_total=total):
                     self.publish(out)
 
     def _on_sim_message(self, msg: Any) -> None:
@@ -276,6 +292,8 @@ class AutopilotApp:
             self._on_hil_sensor(msg)
         elif mtype == "HIL_STATE_QUATERNION" or (
                 mtype == "DEBUG_FLOAT_ARRAY" and msg.name == SIM_TRUTH.name):
+            if mtype == "HIL_STATE_QUATERNION":
+                self._truth = msg
             self.publish(msg)  # ground truth: forwarded for logs, never used for control
         elif mtype == "STATUSTEXT":
             self.publish(msg)
@@ -352,7 +370,7 @@ class AutopilotApp:
         with contextlib.suppress(Exception):
             mtype = msg.get_type()
             partner = (msg.get_srcSystem(), msg.get_srcComponent())
-            if mtype == "COMMAND_LONG":
+            if mtype in ("COMMAND_LONG", "COMMAND_INT"):
                 link.send(command_ack(self.mav, msg, mavlink.MAV_RESULT_FAILED))
             elif mtype.startswith("MISSION_") and mtype != "MISSION_ACK":
                 link.send(self.mav.mission_ack_encode(*partner, mavlink.MAV_MISSION_ERROR,
@@ -377,11 +395,58 @@ class AutopilotApp:
             if self.params.change_count != self._param_changes:
                 self._param_changes = self.params.change_count
                 self._apply_params()
-        elif mtype == "COMMAND_LONG":
-            link.send(handle_command_long(self.core, self.telemetry, self.mav, msg))
+        elif mtype in ("COMMAND_LONG", "COMMAND_INT"):
+            for reply in handle_command(self.core, self.telemetry, self.mav, msg, self._requested):
+                link.send(reply)
         elif mtype == "SET_POSITION_TARGET_LOCAL_NED" and not handle_position_target(self.core, msg):
             z = f"{msg.z:.2f}" if abs(msg.z) < 1e6 else f"{msg.z:.3g}"  # fits STATUSTEXT's 50
             self._announce([Event(Severity.WARNING, f"guided depth {z} m refused")])
+
+    def _mission_seq_total(self) -> tuple[int, int]:
+        """MISSION_CURRENT's seq (the item flown in AUTO, else the one AUTO starts from) and total."""
+        items = self.missions.items
+        seq = self.core.mission_seq if self.core.mode is Mode.AUTO else self.missions.current_seq
+        return seq, len(items) - 1 if items else NO_MISSION_TOTAL
+
+    def _requested(self, msg_id: int, param2: float) -> tuple[int, list[Any]]:
+        """MAV_CMD_REQUEST_MESSAGE: every message this autopilot publishes, built now.
+
+        Streams carry the latest control step's values; the state messages (HEARTBEAT, SYS_STATUS,
+        MISSION_CURRENT, CURRENT_MODE) the state in force. AVAILABLE_MODES: param2 = 0 all, else the
+        1-based mode index. TEMPORARILY_REJECTED while there is nothing to report yet."""
+        mav, ids, core = self.mav, STREAM_IDS, self.core
+        if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            return mavlink.MAV_RESULT_ACCEPTED, [heartbeat(mav, core.mode, core.failsafe)]
+        if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            return mavlink.MAV_RESULT_ACCEPTED, [autopilot_version(mav, self.options.sysid)]
+        if msg_id == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
+            home = home_position(mav, self.missions.items, self._last_time_usec or 0)
+            return mavlink.MAV_RESULT_ACCEPTED, [home]
+        if msg_id == mavlink.MAVLINK_MSG_ID_AVAILABLE_MODES:
+            index = whole_number(param2) if not math.isnan(param2) else 0
+            if index is None or not 0 <= index <= len(MODES):
+                return mavlink.MAV_RESULT_DENIED, []
+            indices = range(1, len(MODES) + 1) if index == 0 else (index,)
+            return mavlink.MAV_RESULT_ACCEPTED, [available_modes(mav, i) for i in indices]
+        if msg_id == ids["CURRENT_MODE"]:
+            return mavlink.MAV_RESULT_ACCEPTED, [current_mode(mav, core.mode)]
+        if msg_id == ids["MISSION_CURRENT"]:
+            return mavlink.MAV_RESULT_ACCEPTED, [mission_current(mav, *self._mission_seq_total(), core.mode)]
+        if msg_id == ids["SYS_STATUS"]:
+            return mavlink.MAV_RESULT_ACCEPTED, [sys_status(
+                mav, core.mode, core.failsafe, self.sim.bad_frames,
+                sum(link.signing_rejects for link in self.links), self.faults, self.invalid_samples,
+                self.time_resets)]
+        if msg_id == mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
+            if self._truth is None:
+                return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, []
+            return mavlink.MAV_RESULT_ACCEPTED, [self._truth]
+        if msg_id in ids.values():
+            built = self.telemetry.build(msg_id)
+            if built is None:
+                return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, []
+            return mavlink.MAV_RESULT_ACCEPTED, [built]
+        return mavlink.MAV_RESULT_DENIED, []
 
     def _commit_mission(self, items: tuple[MissionItem, ...]) -> None:
         """MissionServer callback: validate, save, then install; raises MissionItemError to refuse.

@@ -1,7 +1,7 @@
-"""Ground-station commands: COMMAND_LONG / SET_POSITION_TARGET_LOCAL_NED to the autopilot core.
+"""Ground-station commands: COMMAND_LONG, COMMAND_INT and SET_POSITION_TARGET_LOCAL_NED.
 
-Every COMMAND_LONG addressed to us is answered by one COMMAND_ACK; a refused command changes
-nothing and carries the MAV_RESULT that says why:
+Every COMMAND_LONG or COMMAND_INT addressed to us is answered by one COMMAND_ACK (the same
+commands either way); a refused command changes nothing and carries the MAV_RESULT that says why:
 
 * MAV_RESULT_ACCEPTED: done (or queued for the next control step).
 * MAV_RESULT_TEMPORARILY_REJECTED: not now (no depth estimate yet, sensor failsafe active).
@@ -9,6 +9,10 @@ nothing and carries the MAV_RESULT that says why:
   beyond the limit, an unknown mode, a non-finite or non-integer value where the protocol sends
   an integer, a negative item index).
 * MAV_RESULT_UNSUPPORTED: a command this autopilot does not implement.
+
+MAV_CMD_REQUEST_MESSAGE (and REQUEST_AUTOPILOT_CAPABILITIES, GET_HOME_POSITION) is answered by
+the ACK, then the message once; a message we do not publish is DENIED, one with nothing to report
+yet (no depth estimate) TEMPORARILY_REJECTED.
 
 Each parameter a command uses is checked (docs/protocol.md, "Commands"); parameters a command does
 not use are ignored, whatever they hold. SET_POSITION_TARGET_LOCAL_NED has no ACK: a refused one
@@ -18,12 +22,20 @@ is announced by STATUSTEXT.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 from autopilot.supervisor import CommandRefusedError, DepthAutopilot, Mode, Refusal
 from autopilot.telemetry import TelemetryScheduler
 from depthpilot.dialect import mavlink
-from depthpilot.wire import ARM_PARAM, DISARM_PARAM
+from depthpilot.wire import (
+    ARM_PARAM,
+    DISARM_PARAM,
+    mode_from_custom,
+    mode_from_standard,
+    mode_info,
+    px4_custom_mode,
+)
 
 _RESULT = {Refusal.DENIED: mavlink.MAV_RESULT_DENIED,
            Refusal.TEMPORARILY_REJECTED: mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
@@ -33,65 +45,121 @@ MAX_INTERVAL_US = 2**31 - 1
 """Longest MAV_CMD_SET_MESSAGE_INTERVAL accepted (MESSAGE_INTERVAL.interval_us is an int32)."""
 BASE_MODE_MAX = 0xFF
 """DO_SET_MODE param1 is a MAV_MODE_FLAG bit set: a uint8."""
+PX4_MODE_BYTE_MAX = 0xFF
+"""DO_SET_MODE param2 up to this is a PX4 main mode (param3 its sub mode); above, a whole custom_mode."""
+MAX_MESSAGE_ID = 0xFFFFFF
+"""MAVLink 2 message ids are 24 bits."""
 INTERVAL_OFF, INTERVAL_DEFAULT = -1.0, 0.0
 """MAV_CMD_SET_MESSAGE_INTERVAL param2: stop the stream, or restore its default rate."""
 
 
-def _whole(value: float) -> int | None:
+def whole_number(value: float) -> int | None:
     """``value`` as an integer if it is a finite whole number (MAVLink sends integers as floats)."""
     if not math.isfinite(value) or value != round(value):
         return None
     return int(value)
 
 
-def _command(core: DepthAutopilot, telemetry: TelemetryScheduler, msg: Any) -> int:
-    cmd = msg.command
-    p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+RequestFn = Callable[[int, float], "tuple[int, list[Any]]"]
+"""MAV_CMD_REQUEST_MESSAGE: (message id, param2) -> (MAV_RESULT, the messages to send)."""
+
+
+def _no_request(msg_id: int, param2: float) -> tuple[int, list[Any]]:
+    return mavlink.MAV_RESULT_DENIED, []
+
+
+def _set_mode(core: DepthAutopilot, p: tuple[float, ...]) -> int:
+    """MAV_CMD_DO_SET_MODE. p1: MAV_MODE_FLAG bits with CUSTOM_MODE_ENABLED; then either p2 = PX4
+    main mode and p3 = sub mode (MAVSDK, pymavlink's ``set_mode_px4``; NaN p3 = 0), or p2 = the whole
+    custom_mode as HEARTBEAT and AVAILABLE_MODES carry it (docs/protocol.md, "Modes")."""
+    flags, number = whole_number(p[0]), whole_number(p[1])
+    if flags is None or number is None or not 0 <= flags <= BASE_MODE_MAX \
+            or not flags & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or number < 0:
+        return mavlink.MAV_RESULT_DENIED
+    if number <= PX4_MODE_BYTE_MAX:
+        sub = 0 if math.isnan(p[2]) else whole_number(p[2])
+        if sub is None or not 0 <= sub <= PX4_MODE_BYTE_MAX:
+            return mavlink.MAV_RESULT_DENIED
+        number = px4_custom_mode(number, sub)
+    mode = mode_from_custom(number)
+    if mode is None or not mode_info(mode).selectable:
+        return mavlink.MAV_RESULT_DENIED
+    core.set_mode(mode)
+    return mavlink.MAV_RESULT_ACCEPTED
+
+
+def _command(core: DepthAutopilot, telemetry: TelemetryScheduler, cmd: int, p: tuple[float, ...],
+             request: RequestFn) -> tuple[int, list[Any]]:
+    """(MAV_RESULT, messages to send after the ACK) of command ``cmd`` with params ``p`` (7 floats;
+    COMMAND_INT's x/y arrive as numbers, unused by every command here)."""
     if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
         if p[0] == ARM_PARAM:
             core.arm()
         elif p[0] == DISARM_PARAM:
             core.disarm()
         else:
-            return mavlink.MAV_RESULT_DENIED
-        return mavlink.MAV_RESULT_ACCEPTED
+            return mavlink.MAV_RESULT_DENIED, []
+        return mavlink.MAV_RESULT_ACCEPTED, []
     if cmd == mavlink.MAV_CMD_DO_SET_MODE:
-        # p1: MAV_MODE_FLAG bits (a uint8 in HEARTBEAT.base_mode), p2: custom mode (a Mode).
-        flags, number = _whole(p[0]), _whole(p[1])
-        if flags is None or number is None or not 0 <= flags <= BASE_MODE_MAX \
-                or not flags & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            return mavlink.MAV_RESULT_DENIED
-        try:
-            mode = Mode(number)
-        except ValueError:
-            return mavlink.MAV_RESULT_DENIED
+        return _set_mode(core, p), []
+    if cmd == mavlink.MAV_CMD_DO_SET_STANDARD_MODE:
+        standard = whole_number(p[0])
+        mode = mode_from_standard(standard) if standard is not None else None
+        if mode is None:
+            return mavlink.MAV_RESULT_DENIED, []
         core.set_mode(mode)
-        return mavlink.MAV_RESULT_ACCEPTED
+        return mavlink.MAV_RESULT_ACCEPTED, []
     if cmd == mavlink.MAV_CMD_MISSION_START:
         # p1, p2: first and last item. The whole mission is flown; the values must still be items.
-        first, last = _whole(p[0]), _whole(p[1])
+        first, last = whole_number(p[0]), whole_number(p[1])
         if first is None or last is None or first < 0 or last < 0:
-            return mavlink.MAV_RESULT_DENIED
+            return mavlink.MAV_RESULT_DENIED, []
         core.set_mode(Mode.AUTO)
-        return mavlink.MAV_RESULT_ACCEPTED
+        return mavlink.MAV_RESULT_ACCEPTED, []
     if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-        msg_id, interval = _whole(p[0]), p[1]
+        msg_id, interval = whole_number(p[0]), p[1]
         valid = interval in (INTERVAL_OFF, INTERVAL_DEFAULT) or (
             math.isfinite(interval) and 0.0 < interval <= MAX_INTERVAL_US)
         if msg_id is None or not valid or not telemetry.set_interval(msg_id, interval):
-            return mavlink.MAV_RESULT_DENIED
-        return mavlink.MAV_RESULT_ACCEPTED
-    return mavlink.MAV_RESULT_UNSUPPORTED
+            return mavlink.MAV_RESULT_DENIED, []
+        return mavlink.MAV_RESULT_ACCEPTED, []
+    if cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
+        msg_id = whole_number(p[0])
+        if msg_id is None or not 0 <= msg_id <= MAX_MESSAGE_ID:
+            return mavlink.MAV_RESULT_DENIED, []
+        return request(msg_id, p[1])
+    if cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+        if p[0] != 1.0:  # "1: request autopilot version"
+            return mavlink.MAV_RESULT_DENIED, []
+        return request(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0.0)
+    if cmd == mavlink.MAV_CMD_GET_HOME_POSITION:  # deprecated form of REQUEST_MESSAGE 242
+        return request(mavlink.MAVLINK_MSG_ID_HOME_POSITION, 0.0)
+    return mavlink.MAV_RESULT_UNSUPPORTED, []
+
+
+def command_params(msg: Any) -> tuple[float, ...]:
+    """param1..7 of a COMMAND_LONG, or of a COMMAND_INT (x, y as numbers; z as param7)."""
+    if msg.get_type() == "COMMAND_INT":
+        return (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
+    return (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+
+
+def handle_command(core: DepthAutopilot, telemetry: TelemetryScheduler, mav: mavlink.MAVLink, msg: Any,
+                   request: RequestFn = _no_request) -> list[Any]:
+    """Run one COMMAND_LONG or COMMAND_INT: its COMMAND_ACK (addressed back to the sender), then any
+    message it asked for (MAV_CMD_REQUEST_MESSAGE and its kin: once, after an ACCEPTED ACK)."""
+    try:
+        result, out = _command(core, telemetry, msg.command, command_params(msg), request)
+    except CommandRefusedError as exc:
+        result, out = _RESULT[exc.reason], []
+    return [command_ack(mav, msg, result), *(out if result == mavlink.MAV_RESULT_ACCEPTED else ())]
 
 
 def handle_command_long(core: DepthAutopilot, telemetry: TelemetryScheduler, mav: mavlink.MAVLink,
                         msg: Any) -> Any:
-    """Run one COMMAND_LONG; return its COMMAND_ACK (addressed back to the sender)."""
-    try:
-        result = _command(core, telemetry, msg)
-    except CommandRefusedError as exc:
-        result = _RESULT[exc.reason]
-    return command_ack(mav, msg, result)
+    """The COMMAND_ACK of one COMMAND_LONG or COMMAND_INT (commands that request messages are
+    refused: use :func:`handle_command`)."""
+    return handle_command(core, telemetry, mav, msg)[0]
 
 
 def command_ack(mav: mavlink.MAVLink, msg: Any, result: int) -> Any:

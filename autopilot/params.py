@@ -15,12 +15,20 @@ Pure logic, no sockets and no clock. Three parts:
   cross-field ones such as eq. (15), lambda < alpha) also refuses; nothing changes on error.
   Accepted values that differ from the base config are persisted atomically as JSON.
 * :func:`param_value_msg` and :func:`handle_param_message`: the MAVLink parameter protocol
-  (PARAM_REQUEST_LIST, PARAM_REQUEST_READ, PARAM_SET -> PARAM_VALUE), on a pymavlink encoder.
+  (PARAM_REQUEST_LIST, PARAM_REQUEST_READ, PARAM_SET -> PARAM_VALUE, PARAM_ERROR), on a pymavlink
+  encoder.
 
-Wire convention (ArduPilot's): every value travels as ``MAV_PARAM_TYPE_REAL32``, integers, booleans
-and Enum codes included (C cast, not byte-wise). The protocol's resolution is float32, so a value
-whose float32 equals the one in force is a no-op, and one whose float32 equals the base value
-restores the base value exactly (a GCS writing back what it displays changes nothing).
+Wire convention (the MAVLink standard's, bytewise, as MAVSDK, QGroundControl and PX4 use it;
+:mod:`depthpilot.param_codec`): a FLOAT parameter is advertised as ``MAV_PARAM_TYPE_REAL32``, an
+INT, BOOL or ENUM one as ``MAV_PARAM_TYPE_INT32`` whose ``param_value`` holds the int32's 4 bytes
+(not the float nearest to it). A PARAM_SET is read by its ``param_type``: an integer type (INT32,
+or INT8 .. UINT32) bytewise, for integer-valued parameters only (TYPE_MISMATCH for a FLOAT one);
+REAL32 as a real for every parameter, rounded for integer-valued ones (ArduPilot's C cast: what
+MAVProxy and pymavlink send); any other type is a TYPE_MISMATCH. The resolution of a real is
+float32, so a value whose float32 equals the one in force is a no-op, and one whose float32 equals
+the base value restores the base value exactly (a GCS writing back what it displays changes
+nothing). A refused request is answered with PARAM_ERROR (code in :attr:`ParamError.error`) before
+the PARAM_VALUE in force.
 
 docs/parameters.md holds :func:`markdown_table`'s output; a test keeps the two equal.
 """
@@ -42,9 +50,11 @@ from autopilot.config import AutopilotConfig
 from autopilot.registry import CONTROLLERS, ESTIMATORS
 from autopilot.telemetry import TelemetryRates
 from autopilot.tunable import tunables
+from depthpilot import param_codec
 from depthpilot.config import ConfigError, replace_path
 from depthpilot.dialect import mavlink
 from depthpilot.files import PersistError, write_json_atomic
+from depthpilot.param_codec import ParamErrorCode
 from depthpilot.wire import Severity, addressed_to, float32, statustext_bytes
 
 PARAM_FILE_VERSION = 1
@@ -59,13 +69,16 @@ _NAME_RE = re.compile(r"^[A-Z][A-Z0-9_]*$")
 class ParamError(ValueError):
     """A parameter was refused: unknown name, bad value, rejected config, or a bad persisted file.
 
-    ``name`` is the parameter name (or the file path for file errors); ``reason`` says why.
+    ``name`` is the parameter name (or the file path for file errors); ``reason`` says why;
+    ``error`` is the PARAM_ERROR code a request refused this way is answered with (None for the
+    errors no request can cause: the table itself, and the persisted file read at start-up).
     """
 
-    def __init__(self, name: str, reason: str) -> None:
+    def __init__(self, name: str, reason: str, *, error: ParamErrorCode | None = None) -> None:
         super().__init__(f"{name}: {reason}")
         self.name = name
         self.reason = reason
+        self.error = error
 
 
 class ParamTarget(enum.Enum):
@@ -78,7 +91,8 @@ class ParamTarget(enum.Enum):
 
 
 class ParamKind(enum.Enum):
-    """Type of the setting behind a parameter (all travel as REAL32)."""
+    """Type of the setting behind a parameter; FLOAT travels as REAL32, the others as INT32
+    (bytewise: :data:`PARAM_TYPES`)."""
 
     FLOAT = "float"
     INT = "int"
@@ -87,6 +101,15 @@ class ParamKind(enum.Enum):
     """0 = false, 1 = true."""
     ENUM = "enum"
     """Integer code -> Enum value, from :attr:`ParamSpec.choices`."""
+
+
+PARAM_TYPES: Mapping[ParamKind, int] = {
+    ParamKind.FLOAT: param_codec.REAL32,
+    ParamKind.INT: param_codec.INT32,
+    ParamKind.BOOL: param_codec.INT32,
+    ParamKind.ENUM: param_codec.INT32,
+}
+"""The MAV_PARAM_TYPE each kind is advertised with (MAVSDK handles only REAL32 and INT32)."""
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -120,6 +143,11 @@ class ParamSpec:
         codes = [code for code, _ in self.choices]
         if len(set(codes)) != len(codes) or len({v for _, v in self.choices}) != len(codes):
             raise ValueError(f"{self.name}: duplicate codes or values in choices")
+
+    @property
+    def param_type(self) -> int:
+        """The MAV_PARAM_TYPE it is advertised with: REAL32 for FLOAT, else INT32 (bytewise)."""
+        return PARAM_TYPES[self.kind]
 
     @property
     def full_path(self) -> str:
@@ -335,7 +363,7 @@ class ParamStore:
         try:
             return self._specs[name]
         except KeyError:
-            raise ParamError(name, "unknown parameter") from None
+            raise ParamError(name, "unknown parameter", error=ParamErrorCode.DOES_NOT_EXIST) from None
 
     def index(self, name: str) -> int:
         """MAVLink param_index of ``name``."""
@@ -408,11 +436,12 @@ class ParamStore:
 
     def _setting(self, spec: ParamSpec, value: float, current: float) -> tuple[float, Any]:
         """(wire value, config value) for ``value``; range-checked."""
+        out_of_range = ParamErrorCode.VALUE_OUT_OF_RANGE
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ParamError(spec.name, f"expected a number, got {value!r}")
+            raise ParamError(spec.name, f"expected a number, got {value!r}", error=out_of_range)
         value = float(value)
         if not math.isfinite(value):
-            raise ParamError(spec.name, f"{value} is not finite")
+            raise ParamError(spec.name, f"{value} is not finite", error=out_of_range)
         if spec.kind is ParamKind.FLOAT:
             if float32(value) == float32(current):
                 return current, current
@@ -420,7 +449,7 @@ class ParamStore:
             if float32(value) == float32(base):
                 value = base
             if not float32(spec.min_value) <= float32(value) <= float32(spec.max_value):
-                raise ParamError(spec.name, f"{_fmt(value)} outside {spec.range_text()}")
+                raise ParamError(spec.name, f"{_fmt(value)} outside {spec.range_text()}", error=out_of_range)
             value = min(max(value, spec.min_value), spec.max_value)
             return value, value
         code = round(value)
@@ -428,9 +457,9 @@ class ParamStore:
             for c, enum_value in spec.choices:
                 if c == code:
                     return float(code), enum_value
-            raise ParamError(spec.name, f"{_fmt(value)} is not one of {spec.range_text()}")
+            raise ParamError(spec.name, f"{_fmt(value)} is not one of {spec.range_text()}", error=out_of_range)
         if not spec.min_value <= code <= spec.max_value:
-            raise ParamError(spec.name, f"{_fmt(value)} outside {spec.range_text()}")
+            raise ParamError(spec.name, f"{_fmt(value)} outside {spec.range_text()}", error=out_of_range)
         return float(code), (bool(code) if spec.kind is ParamKind.BOOL else code)
 
     def _apply_one(self, state: tuple[AutopilotConfig, TelemetryRates], name: str,
@@ -445,7 +474,8 @@ class ParamStore:
                 return replace_path(config, spec.path, setting), telemetry
             return config, replace_path(telemetry, spec.path, setting)
         except ConfigError as exc:
-            raise ParamError(name, f"refused by the config: {exc}") from None
+            raise ParamError(name, f"refused by the config: {exc}",
+                             error=ParamErrorCode.VALUE_OUT_OF_RANGE) from None
 
     def _apply_all(self, state: tuple[AutopilotConfig, TelemetryRates],
                    values: Mapping[str, float]) -> tuple[AutopilotConfig, TelemetryRates]:
@@ -498,7 +528,8 @@ class ParamStore:
         try:
             write_json_atomic(path, {"version": PARAM_FILE_VERSION, "params": self._overrides(state)})
         except PersistError as exc:
-            raise ParamError(str(path), str(exc).removeprefix(f"{path}: ")) from None
+            raise ParamError(str(path), str(exc).removeprefix(f"{path}: "),
+                             error=ParamErrorCode.PERMISSION_DENIED) from None
 
 
 # -- MAVLink parameter protocol -------------------------------------------------------------------
@@ -506,16 +537,59 @@ class ParamStore:
 PARAM_MESSAGES = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"})
 """Message types :func:`handle_param_message` answers; it returns [] for any other."""
 
+
 def decode_param_id(raw: str | bytes) -> str:
     """A received ``param_id`` (char[16], NUL-padded or not) as a str."""
     text = raw.decode("ascii", errors="replace") if isinstance(raw, bytes | bytearray) else str(raw)
     return text.split("\0", 1)[0]
 
 
-def param_value_msg(store: ParamStore, mav: mavlink.MAVLink, name: str) -> mavlink.MAVLink_param_value_message:
-    """PARAM_VALUE for ``name``: REAL32 (ArduPilot convention), param_count and param_index set."""
-    return mav.param_value_encode(name.encode("ascii"), store.get(name), mavlink.MAV_PARAM_TYPE_REAL32,
-                                  len(store), store.index(name))
+def param_value_msg(store: ParamStore, mav: mavlink.MAVLink, name: str, *,
+                    c_cast: bool = False) -> mavlink.MAVLink_param_value_message:
+    """PARAM_VALUE for ``name``: typed by its kind (REAL32, or INT32 bytewise), count and index set.
+
+    ``c_cast``: REAL32 carrying the value itself whatever the kind: the echo of a REAL32
+    PARAM_SET, answered in the convention the client used (MAVProxy, pymavlink's ``mavset`` compare
+    the echo with what they sent; docs/parameters.md). Packs bit-exactly
+    (:func:`depthpilot.param_codec.param_value_message`); ``mav`` is the encoder it will be sent
+    with (kept for the call shape, the message needs nothing from it).
+    """
+    spec = store.spec(name)
+    param_type = param_codec.REAL32 if c_cast else spec.param_type
+    return param_codec.param_value_message(name.encode("ascii"), store.get(name), param_type,
+                                           len(store), store.index(name))
+
+
+def param_set_value(spec: ParamSpec, msg: Any) -> float:
+    """The value a PARAM_SET for ``spec`` asks for, read by its ``param_type``.
+
+    REAL32: the real (C cast; rounded later for integer-valued parameters). An integer type for
+    an INT, BOOL or ENUM parameter: the integer in the 4 bytes (bytewise). Anything else (an
+    integer type for a FLOAT parameter, REAL64, INT64, UINT64, unknown codes) raises
+    :class:`ParamError` with TYPE_MISMATCH.
+    """
+    param_type = int(msg.param_type)
+    if param_type == param_codec.REAL32:
+        return float(msg.param_value)
+    if param_codec.is_integer_type(param_type) and spec.kind is not ParamKind.FLOAT:
+        return param_codec.decode_message(msg)
+    raise ParamError(spec.name, f"sent as {param_codec.type_name(param_type)}, is "
+                     f"{param_codec.type_name(spec.param_type)}", error=ParamErrorCode.TYPE_MISMATCH)
+
+
+def _asked_id(msg: Any) -> bytes:
+    """The ``param_id`` bytes of a request, as received (up to the first NUL)."""
+    raw = getattr(msg, "_param_id_raw", None)  # pymavlink keeps the received bytes there
+    if isinstance(raw, bytes | bytearray):
+        return bytes(raw).split(b"\0", 1)[0][:PARAM_ID_MAX_LEN]
+    return decode_param_id(msg.param_id).encode("ascii", errors="replace")[:PARAM_ID_MAX_LEN]
+
+
+def param_error_msg(mav: mavlink.MAVLink, request: Any, param_id: bytes, param_index: int,
+                    error: int) -> mavlink.MAVLink_param_error_message:
+    """PARAM_ERROR answering ``request``, addressed to its sender."""
+    return mav.param_error_encode(request.get_srcSystem(), request.get_srcComponent(), param_id,
+                                  param_index, error)
 
 
 def handle_param_message(store: ParamStore, mav: mavlink.MAVLink, msg: Any, *, system_id: int,
@@ -523,13 +597,17 @@ def handle_param_message(store: ParamStore, mav: mavlink.MAVLink, msg: Any, *, s
     """The messages answering ``msg`` under the MAVLink parameter protocol ([] when none).
 
     * PARAM_REQUEST_LIST: one PARAM_VALUE per parameter, in index order.
-    * PARAM_REQUEST_READ: PARAM_VALUE for ``param_index`` (or ``param_id`` when the index is -1);
-      an unknown name or index gets no answer (as ArduPilot; the GCS times out).
-    * PARAM_SET: PARAM_VALUE with the value in force afterwards: the stored one when accepted
-      (integers rounded), the old one when refused, plus (``explain_refusals``) a STATUSTEXT
-      warning with the reason. An unknown name gets no answer. ``param_type`` is not checked:
-      ``param_value`` is read as a real (C-cast convention).
+    * PARAM_REQUEST_READ: PARAM_VALUE for ``param_index`` (or ``param_id`` when the index is
+      negative); an unknown index or name gets PARAM_ERROR DOES_NOT_EXIST with the ``param_id``
+      asked and the ``param_index`` asked (-1 when asked by name).
+    * PARAM_SET (value read by :func:`param_set_value`): PARAM_VALUE with the value in force
+      afterwards (integers rounded) when accepted. When refused: PARAM_ERROR first (so that a
+      client such as MAVSDK reports the error rather than resending on the unchanged value),
+      then the PARAM_VALUE in force, then (``explain_refusals``) a STATUSTEXT warning with the
+      reason. Codes: :class:`~depthpilot.param_codec.ParamErrorCode`. An unknown name gets
+      PARAM_ERROR DOES_NOT_EXIST alone. PARAM_ERROR's ``param_index`` is -1 for a PARAM_SET.
 
+    PARAM_ERROR goes to the requester (target = the request's source system and component).
     Messages addressed to another system or component (0 = broadcast is accepted) and other
     message types get no answer.
     """
@@ -538,29 +616,33 @@ def handle_param_message(store: ParamStore, mav: mavlink.MAVLink, msg: Any, *, s
         return []
     if kind == "PARAM_REQUEST_LIST":
         return [param_value_msg(store, mav, name) for name in store.names()]
+    missing = ParamErrorCode.DOES_NOT_EXIST
     if kind == "PARAM_REQUEST_READ":
         index = int(msg.param_index)
         if index >= 0:
             if index >= len(store):
-                return []
+                return [param_error_msg(mav, msg, _asked_id(msg), index, missing)]
             name = store.names()[index]
         else:
             name = decode_param_id(msg.param_id)
             if name not in store:
-                return []
+                return [param_error_msg(mav, msg, _asked_id(msg), -1, missing)]
         return [param_value_msg(store, mav, name)]
     name = decode_param_id(msg.param_id)
     if name not in store:
-        return []
+        return [param_error_msg(mav, msg, _asked_id(msg), -1, missing)]
+    c_cast = int(msg.param_type) == param_codec.REAL32  # echo in the client's convention
     try:
-        store.set(name, msg.param_value)
+        store.set(name, param_set_value(store.spec(name), msg))
     except ParamError as exc:
-        replies = [param_value_msg(store, mav, name)]
+        error = exc.error if exc.error is not None else ParamErrorCode.VALUE_OUT_OF_RANGE
+        replies = [param_error_msg(mav, msg, name.encode("ascii"), -1, error),
+                   param_value_msg(store, mav, name, c_cast=c_cast)]
         if explain_refusals:
             text = statustext_bytes(f"{name} refused: {exc.reason}")
             replies.append(mav.statustext_encode(Severity.WARNING, text))
         return replies
-    return [param_value_msg(store, mav, name)]
+    return [param_value_msg(store, mav, name, c_cast=c_cast)]
 
 
 # -- documentation ---------------------------------------------------------------------------------
@@ -570,8 +652,8 @@ def markdown_table(specs: Sequence[ParamSpec] = PARAMS, config: AutopilotConfig 
                    telemetry: TelemetryRates | None = None) -> str:
     """The parameter table of docs/parameters.md (defaults from ``config`` / ``telemetry``)."""
     store = ParamStore(config or AutopilotConfig(), telemetry or TelemetryRates(), specs=specs)
-    lines = ["| index | name | unit | range | default | meaning | config path |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| index | name | type | unit | range | default | meaning | config path |",
+             "|---|---|---|---|---|---|---|---|"]
     for index, spec in enumerate(specs):
         value = store.get(spec.name)
         if spec.kind is ParamKind.ENUM:
@@ -581,7 +663,7 @@ def markdown_table(specs: Sequence[ParamSpec] = PARAMS, config: AutopilotConfig 
         else:
             default = str(int(value))
         meaning = spec.description + (" (applied at restart)" if spec.reboot_required else "")
-        cells = [str(index), f"`{spec.name}`", spec.unit, spec.range_text(), default, meaning,
-                 f"`{spec.full_path}`"]
+        cells = [str(index), f"`{spec.name}`", param_codec.type_name(spec.param_type), spec.unit,
+                 spec.range_text(), default, meaning, f"`{spec.full_path}`"]
         lines.append("| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |")
     return "\n".join(lines) + "\n"

@@ -7,7 +7,8 @@ effect at the next step, after the estimator update and before the controller, s
 given at time t acts on the thrust computed at the first step >= t.
 
 Modes (:class:`Mode`): DISARMED (zero thrust), DEPTH_HOLD (hold the depth at entry), AUTO (fly
-the mission), GUIDED (go to an external depth setpoint). The vehicle starts DISARMED.
+the mission), GUIDED (go to an external depth setpoint), SURFACE (closed-loop ascent to 0 m on the
+trajectory limits, then hold the surface). The vehicle starts DISARMED.
 
 Failsafes (:class:`Failsafe`), each announced once as an event (STATUSTEXT on the wire):
 
@@ -183,6 +184,8 @@ class DepthAutopilot:
         self._next_waypoint = 0
         self._mission_complete = False
         self._flying: Mission | None = None
+        self._guided_depth_m: float | None = None
+        """GUIDED: the setpoint being flown to (a repeat of it does not restart the trajectory)."""
         self._flown: DepthTrajectory | None = None
         """The trajectory of the mission being flown (progress is tracked only while it is)."""
 
@@ -383,13 +386,20 @@ class DepthAutopilot:
             case SetMode(mode) if self.armed:
                 self.failsafe &= ~Failsafe.DEPTH_LIMIT
                 self.mode = mode
+                self._guided_depth_m = None
                 if mode is Mode.AUTO:
                     self._start_mission(time_s)
+                elif mode is Mode.SURFACE:
+                    self._go_to(time_s, 0.0)
                 else:
                     self._hold_here(time_s)
             case GoTo(depth_m) if self.armed:
+                if (self.mode is Mode.GUIDED and depth_m == self._guided_depth_m
+                        and Failsafe.DEPTH_LIMIT not in self.failsafe):
+                    return  # the setpoint in force, repeated (an offboard stream): keep its trajectory
                 self.failsafe &= ~Failsafe.DEPTH_LIMIT
                 self.mode = Mode.GUIDED
+                self._guided_depth_m = depth_m
                 self._go_to(time_s, depth_m)
 
     def step(self, time_s: float, pressure_pa: float | None) -> AutopilotStep:

@@ -22,11 +22,14 @@ from depthpilot.wire import (
     ACTUATOR_ACTIVE,
     ACTUATOR_OUTPUTS,
     AUTOPILOT_TYPE,
+    MODES,
     UINT16_MAX,
     UNKNOWN_CURRENT,
     USEC_PER_S,
     VEHICLE_TYPE,
     base_mode,
+    custom_mode,
+    mode_info,
     packable,
     pressure_pa_to_wire_hpa,
     system_status,
@@ -58,8 +61,8 @@ class TelemetryRates:
 
 
 def heartbeat(mav: mavlink.MAVLink, mode: Mode, failsafe: Failsafe) -> Any:
-    """HEARTBEAT: submarine, generic autopilot, the mode in custom_mode (docs/protocol.md)."""
-    return mav.heartbeat_encode(VEHICLE_TYPE, AUTOPILOT_TYPE, base_mode(mode), mode.value,
+    """HEARTBEAT: submarine, generic autopilot, the mode in custom_mode (docs/protocol.md, "Modes")."""
+    return mav.heartbeat_encode(VEHICLE_TYPE, AUTOPILOT_TYPE, base_mode(mode), custom_mode(mode),
                                 system_status(mode, failsafe))
 
 
@@ -91,6 +94,9 @@ def sys_status(mav: mavlink.MAVLink, mode: Mode, failsafe: Failsafe, errors_comm
                                  min(time_resets, UINT16_MAX))
 
 
+CURRENT_MODE_INTERVAL_US = 2_000_000
+"""CURRENT_MODE at 0.5 Hz, the standard-modes microservice's nominal rate (also sent on change)."""
+
 STREAM_IDS = {
     "SYS_STATUS": mavlink.MAVLINK_MSG_ID_SYS_STATUS,
     "LOCAL_POSITION_NED": mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
@@ -99,6 +105,7 @@ STREAM_IDS = {
     "ACTUATOR_OUTPUT_STATUS": mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
     "DEBUG_FLOAT_ARRAY": mavlink.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY,
     "MISSION_CURRENT": mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,
+    "CURRENT_MODE": mavlink.MAVLINK_MSG_ID_CURRENT_MODE,
 }
 """Streams whose rate MAV_CMD_SET_MESSAGE_INTERVAL can change (message id by name)."""
 
@@ -121,6 +128,9 @@ class TelemetryScheduler:
         self.rates = rates
         self._interval: dict[int, int] = {}
         self._next: dict[int, int] = {}
+        self._order = tuple(STREAM_IDS.values())
+        self.last: Snapshot | None = None
+        """The latest step's inputs (None before the first step)."""
         self.set_rates(rates)
 
     def _defaults(self, rates: TelemetryRates) -> dict[int, int]:
@@ -129,6 +139,7 @@ class TelemetryScheduler:
 
         fast = us(rates.fast_hz)
         return {STREAM_IDS["SYS_STATUS"]: us(rates.sys_status_hz),
+                STREAM_IDS["CURRENT_MODE"]: CURRENT_MODE_INTERVAL_US,
                 STREAM_IDS["MISSION_CURRENT"]: us(rates.sys_status_hz),
                 **{STREAM_IDS[name]: fast for name in ("LOCAL_POSITION_NED", "SCALED_PRESSURE",
                                                         "POSITION_TARGET_LOCAL_NED",
@@ -194,31 +205,105 @@ class TelemetryScheduler:
                  signing_rejects: int = 0, *, faults: int = 0, invalid_samples: int = 0,
                  time_resets: int = 0, mission_total: int = NO_MISSION_TOTAL) -> list[Any]:
         """The streams due at ``time_usec``. MISSION_CURRENT carries ``mission_seq`` and
-        ``mission_total`` (items after home; NO_MISSION_TOTAL without a mission)."""
-        mav, out = self.mav, []
-        ms = usec_to_boot_ms(time_usec)
-        ids = STREAM_IDS
+        ``mission_total`` (items after home; NO_MISSION_TOTAL without a mission).
+
+        The inputs are kept (:attr:`last`), so :meth:`build` answers MAV_CMD_REQUEST_MESSAGE
+        with the same content a stream would carry."""
+        snap = self.last = Snapshot(time_usec, step, pressure_pa, temperature_c, errors_comm, mission_seq,
+                                    mission_total, signing_rejects, faults, invalid_samples, time_resets)
+        out = []
+        for msg_id in self._order:
+            if self._due(msg_id, time_usec):
+                msg = self.build(msg_id, snap)
+                if msg is not None:
+                    out.append(msg)
+        return out
+
+    def build(self, msg_id: int, snap: Snapshot | None = None) -> Any | None:
+        """Stream ``msg_id``'s message from ``snap`` (default: the latest step); None when there is
+        nothing to report yet (no step, no estimate, no sample, no reference)."""
+        snap = snap if snap is not None else self.last
+        if snap is None:
+            return None
+        mav, ids, step = self.mav, STREAM_IDS, snap.step
+        ms = usec_to_boot_ms(snap.time_usec)
         est, ref = step.estimate, step.reference
-        if self._due(ids["SYS_STATUS"], time_usec):
-            out.append(sys_status(mav, step.mode, step.failsafe, errors_comm, signing_rejects, faults,
-                                  invalid_samples, time_resets))
-        if self._due(ids["MISSION_CURRENT"], time_usec):
-            out.append(mav.mission_current_encode(mission_seq, mission_total))
-        if self._due(ids["LOCAL_POSITION_NED"], time_usec) and est is not None:
-            out.append(mav.local_position_ned_encode(ms, 0.0, 0.0, packable(est.depth_m), 0.0, 0.0,
-                                                     packable(est.heave_rate_m_s)))
-        if self._due(ids["SCALED_PRESSURE"], time_usec) and pressure_pa is not None:
-            out.append(mav.scaled_pressure_encode(ms, pressure_pa_to_wire_hpa(pressure_pa), 0.0,
-                                                  temperature_c_to_cdeg(temperature_c)))
-        if self._due(ids["POSITION_TARGET_LOCAL_NED"], time_usec) and ref is not None:
-            out.append(mav.position_target_local_ned_encode(
+        if msg_id == ids["SYS_STATUS"]:
+            return sys_status(mav, step.mode, step.failsafe, snap.errors_comm, snap.signing_rejects,
+                              snap.faults, snap.invalid_samples, snap.time_resets)
+        if msg_id == ids["MISSION_CURRENT"]:
+            return mission_current(mav, snap.mission_seq, snap.mission_total, step.mode)
+        if msg_id == ids["LOCAL_POSITION_NED"]:
+            if est is None:
+                return None
+            return mav.local_position_ned_encode(ms, 0.0, 0.0, packable(est.depth_m), 0.0, 0.0,
+                                                 packable(est.heave_rate_m_s))
+        if msg_id == ids["SCALED_PRESSURE"]:
+            if snap.pressure_pa is None:
+                return None
+            return mav.scaled_pressure_encode(ms, pressure_pa_to_wire_hpa(snap.pressure_pa), 0.0,
+                                              temperature_c_to_cdeg(snap.temperature_c))
+        if msg_id == ids["POSITION_TARGET_LOCAL_NED"]:
+            if ref is None:
+                return None
+            return mav.position_target_local_ned_encode(
                 ms, mavlink.MAV_FRAME_LOCAL_NED, _TARGET_MASK, 0.0, 0.0, packable(ref.depth_m), 0.0, 0.0,
-                packable(ref.rate_m_s), 0.0, 0.0, packable(ref.accel_m_s2), 0.0, 0.0))
-        if self._due(ids["ACTUATOR_OUTPUT_STATUS"], time_usec):
+                packable(ref.rate_m_s), 0.0, 0.0, packable(ref.accel_m_s2), 0.0, 0.0)
+        if msg_id == ids["ACTUATOR_OUTPUT_STATUS"]:
             actuators = [thrust_n_to_wire_control(step.thrust_n, self.full_thrust_n),
                          *([0.0] * (ACTUATOR_OUTPUTS - 1))]
-            out.append(mav.actuator_output_status_encode(time_usec, ACTUATOR_ACTIVE, actuators))
-        if self._due(ids["DEBUG_FLOAT_ARRAY"], time_usec):
-            out.append(mav.debug_float_array_encode(time_usec, CTRL.wire_name, CTRL.array_id,
-                                                    CTRL.encode_row(self.ctrl_row(step))))
-        return out
+            return mav.actuator_output_status_encode(snap.time_usec, ACTUATOR_ACTIVE, actuators)
+        if msg_id == ids["DEBUG_FLOAT_ARRAY"]:
+            return mav.debug_float_array_encode(snap.time_usec, CTRL.wire_name, CTRL.array_id,
+                                                CTRL.encode_row(self.ctrl_row(step)))
+        if msg_id == ids["CURRENT_MODE"]:
+            return current_mode(mav, step.mode)
+        return None
+
+
+@dataclass(frozen=True, slots=True)
+class Snapshot:
+    """What one control step leaves for telemetry (the inputs of :meth:`TelemetryScheduler.messages`)."""
+
+    time_usec: int
+    step: AutopilotStep
+    pressure_pa: float | None
+    temperature_c: float
+    errors_comm: int
+    mission_seq: int
+    mission_total: int
+    signing_rejects: int
+    faults: int
+    invalid_samples: int
+    time_resets: int
+
+
+def mission_current(mav: mavlink.MAVLink, seq: int, total: int, mode: Mode) -> Any:
+    """MISSION_CURRENT: item ``seq`` of ``total`` (items after home), with the mission state
+    (NO_MISSION, NOT_STARTED, ACTIVE in AUTO) and mission_mode (1 in AUTO, else 2 'suspended')."""
+    if total == NO_MISSION_TOTAL:
+        state = mavlink.MISSION_STATE_NO_MISSION
+    elif mode is Mode.AUTO:
+        state = mavlink.MISSION_STATE_ACTIVE
+    else:
+        state = mavlink.MISSION_STATE_NOT_STARTED
+    return mav.mission_current_encode(seq, total, state, 1 if mode is Mode.AUTO else 2)
+
+
+def current_mode(mav: mavlink.MAVLink, mode: Mode) -> Any:
+    """CURRENT_MODE (standard modes microservice): standard and custom mode in force.
+
+    intended_custom_mode is the same: a commanded mode is entered at the next control step or
+    refused, never pending behind a failsafe."""
+    info = mode_info(mode)
+    return mav.current_mode_encode(info.standard_mode, info.custom_mode, info.custom_mode)
+
+
+def available_modes(mav: mavlink.MAVLink, index: int) -> Any:
+    """AVAILABLE_MODES for ``index`` (1-based, into :data:`depthpilot.wire.MODES`)."""
+    info = MODES[index - 1]
+    properties = 0 if info.selectable else mavlink.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE
+    # mode_name is for custom modes; ground stations name standard ones themselves, but a name
+    # costs nothing and keeps the list readable in any client.
+    return mav.available_modes_encode(len(MODES), index, info.standard_mode, info.custom_mode, properties,
+                                      info.name.encode("ascii"))

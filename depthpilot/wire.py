@@ -12,6 +12,7 @@ from __future__ import annotations
 import enum
 import math
 import struct
+from dataclasses import dataclass
 from typing import Any
 
 from depthpilot.dialect import mavlink
@@ -153,24 +154,117 @@ def addressed_to(msg: Any, sysid: int, compid: int) -> bool:
 
 
 class Mode(enum.Enum):
-    """Flight modes; the values are HEARTBEAT.custom_mode numbers (docs/protocol.md).
+    """Flight modes. The values are the 'ctrl' array's ``mode`` codes; on the wire a mode is its
+    HEARTBEAT custom_mode (:func:`custom_mode`), in PX4's layout (docs/protocol.md, "Modes").
 
     DISARMED (zero thrust), DEPTH_HOLD (hold the depth at entry), AUTO (fly the mission),
-    GUIDED (go to an external depth setpoint).
+    GUIDED (go to an external depth setpoint), SURFACE (closed-loop ascent to 0 m, then hold it).
     """
 
     DISARMED = 0
     DEPTH_HOLD = 1
     AUTO = 2
     GUIDED = 3
+    SURFACE = 4
 
 
-def mode_name(custom_mode: float | int) -> str:
-    """The mode's name for a received custom_mode, or the number itself if unknown."""
+# PX4's custom_mode layout (px4_custom_mode.h): main mode in bits 16-23, sub mode in bits 24-31.
+# MAVSDK decodes any autopilot that is not ArduPilot this way and sets modes with DO_SET_MODE
+# param2 = main, param3 = sub (docs/protocol.md, "Modes": why we use it).
+PX4_MAIN_AUTO = 4
+PX4_MAIN_OFFBOARD = 6
+PX4_SUB_AUTO_READY = 1
+PX4_SUB_AUTO_LOITER = 3
+PX4_SUB_AUTO_MISSION = 4
+PX4_SUB_AUTO_RTL = 5
+
+
+def px4_custom_mode(main: int, sub: int = 0) -> int:
+    """HEARTBEAT.custom_mode of PX4 main mode ``main`` and sub mode ``sub``."""
+    return (main & 0xFF) << 16 | (sub & 0xFF) << 24
+
+
+@dataclass(frozen=True, slots=True)
+class ModeInfo:
+    """How one mode is named and numbered for ground stations (AVAILABLE_MODES, CURRENT_MODE)."""
+
+    mode: Mode
+    custom_mode: int
+    """HEARTBEAT.custom_mode."""
+    standard_mode: int
+    """MAV_STANDARD_MODE (0: not a standard mode)."""
+    selectable: bool
+    """A ground station may select it by a mode command (else MAV_MODE_PROPERTY_NOT_USER_SELECTABLE)."""
+
+    @property
+    def name(self) -> str:
+        return self.mode.name
+
+
+MODES: tuple[ModeInfo, ...] = (
+    ModeInfo(Mode.DEPTH_HOLD, px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_LOITER),
+             mavlink.MAV_STANDARD_MODE_ALTITUDE_HOLD, True),
+    ModeInfo(Mode.AUTO, px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_MISSION),
+             mavlink.MAV_STANDARD_MODE_MISSION, True),
+    ModeInfo(Mode.GUIDED, px4_custom_mode(PX4_MAIN_OFFBOARD), mavlink.MAV_STANDARD_MODE_NON_STANDARD, True),
+    ModeInfo(Mode.SURFACE, px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_RTL),
+             mavlink.MAV_STANDARD_MODE_SAFE_RECOVERY, True),
+    ModeInfo(Mode.DISARMED, px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_READY),
+             mavlink.MAV_STANDARD_MODE_NON_STANDARD, False),
+)
+"""Every mode, in AVAILABLE_MODES order (mode_index = position + 1). DISARMED is reported but not
+selectable: arming and disarming are MAV_CMD_COMPONENT_ARM_DISARM."""
+
+_BY_MODE = {info.mode: info for info in MODES}
+_BY_CUSTOM = {info.custom_mode: info for info in MODES}
+_BY_STANDARD = {info.standard_mode: info for info in MODES
+                if info.standard_mode != mavlink.MAV_STANDARD_MODE_NON_STANDARD}
+
+
+def mode_info(mode: Mode) -> ModeInfo:
+    return _BY_MODE[mode]
+
+
+def custom_mode(mode: Mode) -> int:
+    """HEARTBEAT.custom_mode of ``mode``."""
+    return _BY_MODE[mode].custom_mode
+
+
+def mode_from_custom(custom: float | int) -> Mode | None:
+    """The mode a received custom_mode (HEARTBEAT, DO_SET_MODE) names, or None."""
     try:
-        return Mode(int(custom_mode)).name
+        info = _BY_CUSTOM.get(int(custom))
     except (ValueError, OverflowError):
-        return str(custom_mode)
+        return None
+    return info.mode if info is not None else None
+
+
+def mode_from_standard(standard_mode: int) -> Mode | None:
+    """The mode implementing MAV_STANDARD_MODE ``standard_mode``, or None."""
+    info = _BY_STANDARD.get(standard_mode)
+    return info.mode if info is not None else None
+
+
+LEGACY_CUSTOM_MODES = {0: Mode.DISARMED, 1: Mode.DEPTH_HOLD, 2: Mode.AUTO, 3: Mode.GUIDED}
+"""custom_mode numbers before issue 11 (logs recorded then still name their modes)."""
+
+
+def mode_name(custom: float | int) -> str:
+    """The mode's name for a received custom_mode (also the pre-issue-11 numbers), or the number."""
+    mode = mode_from_custom(custom)
+    if mode is None:
+        try:
+            mode = LEGACY_CUSTOM_MODES.get(int(custom))
+        except (ValueError, OverflowError, TypeError):
+            mode = None
+    return mode.name if mode is not None else str(custom)
+
+
+def set_mode_params(mode: Mode) -> tuple[float, float, float]:
+    """MAV_CMD_DO_SET_MODE param1..3 selecting ``mode``: flags, PX4 main mode, sub mode (as MAVSDK)."""
+    custom = custom_mode(mode)
+    return (float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(custom >> 16 & 0xFF),
+            float(custom >> 24 & 0xFF))
 
 
 class Failsafe(enum.Flag):
@@ -203,7 +297,7 @@ def base_mode(mode: Mode) -> int:
     flags = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     if mode is not Mode.DISARMED:
         flags |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
-    if mode is Mode.AUTO:
+    if mode in (Mode.AUTO, Mode.SURFACE):
         flags |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED
     if mode is Mode.GUIDED:
         flags |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED

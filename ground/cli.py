@@ -118,7 +118,7 @@ def _vehicle_commands(sub: Any) -> None:
         a = sub.add_parser(name, help=f"{name} the vehicle")
         _common(a)
         a.set_defaults(func=lambda args, arm=arm: c.cmd_arm(args, arm))
-    for name, mode in (("hold", Mode.DEPTH_HOLD), ("auto", Mode.AUTO)):
+    for name, mode in (("hold", Mode.DEPTH_HOLD), ("auto", Mode.AUTO), ("surface", Mode.SURFACE)):
         m = sub.add_parser(name, help=f"switch to {mode.name}")
         _common(m)
         m.set_defaults(func=lambda args, mode=mode, name=name: c.cmd_mode(args, mode, name))

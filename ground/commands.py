@@ -13,7 +13,16 @@ from typing import Any
 
 from depthpilot.debug_arrays import CTRL
 from depthpilot.dialect import mavlink
-from depthpilot.wire import ARM_PARAM, AUTOPILOT_COMPID, DISARM_PARAM, Mode, base_mode, is_armed, mode_name
+from depthpilot.wire import (
+    ARM_PARAM,
+    AUTOPILOT_COMPID,
+    DISARM_PARAM,
+    Mode,
+    custom_mode,
+    is_armed,
+    mode_name,
+    set_mode_params,
+)
 from depthpilot.zenoh_link import ZenohOptions, ground_options
 from ground.vehicle import GroundError, VehicleClient, discover
 
@@ -57,7 +66,7 @@ def cmd_arm(args: argparse.Namespace, arm: bool) -> int:
 def cmd_mode(args: argparse.Namespace, mode: Mode, what: str) -> int:
     vehicle = _vehicle(args)
     try:
-        vehicle.require(mavlink.MAV_CMD_DO_SET_MODE, float(base_mode(mode)), float(mode.value), what=what)
+        vehicle.require(mavlink.MAV_CMD_DO_SET_MODE, *set_mode_params(mode), what=what)
         print(f"vehicle {vehicle.sysid}: {mode.name}")
     finally:
         vehicle.close()
@@ -84,7 +93,7 @@ def cmd_goto(args: argparse.Namespace) -> int:
         for _ in range(3):
             vehicle.send(msg)
             reply = vehicle.wait_for(lambda m: (
-                m.get_type() == "HEARTBEAT" and m.custom_mode == Mode.GUIDED.value) or (
+                m.get_type() == "HEARTBEAT" and m.custom_mode == custom_mode(Mode.GUIDED)) or (
                 m.get_type() == "STATUSTEXT" and "refused" in m.text) or (
                 m.get_type() == "POSITION_TARGET_LOCAL_NED" and abs(m.z - depth) < 1e-3), 1.5)
             if reply is None:
@@ -99,21 +108,21 @@ def cmd_goto(args: argparse.Namespace) -> int:
 
 
 def cmd_param(args: argparse.Namespace) -> int:
-    from ground.param_client import param_get, param_list, param_set
+    from ground.param_client import format_value, param_get, param_list, param_set
 
     vehicle = _vehicle(args)
     try:
         if args.param_cmd == "list":
             for name, value in param_list(vehicle).items():
-                print(f"{name:16s} {value:g}")
+                print(f"{name:16s} {format_value(value)}")
         elif args.param_cmd == "get":
-            print(f"{args.name.upper()} {param_get(vehicle, args.name):g}")
+            print(f"{args.name.upper()} {format_value(param_get(vehicle, args.name))}")
         else:
             try:
                 value = float(args.value)
             except ValueError:
                 raise GroundError(f"{args.value!r} is not a number") from None
-            print(f"{args.name.upper()} {param_set(vehicle, args.name, value):g}")
+            print(f"{args.name.upper()} {format_value(param_set(vehicle, args.name, value))}")
     finally:
         vehicle.close()
     return 0

@@ -131,9 +131,9 @@ def upload(link: MissionLink, mav: mavlink.MAVLink, items: Sequence[MissionItem]
             msg = s.next("MISSION_REQUEST" if last_sent < len(items) - 1 else "MISSION_ACK")
             kind = msg.get_type()
             if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and 0 <= msg.seq < len(items):
-                item = items[msg.seq]
-                s.send(item.to_message(mav, t.system_id, t.component_id) if kind == "MISSION_REQUEST_INT"
-                       else item.to_legacy_message(mav, t.system_id, t.component_id))
+                # MISSION_ITEM_INT to either request, as QGroundControl and MAVProxy answer: the
+                # vehicle's float retry (docs/missions.md) must not cost global x/y precision.
+                s.send(items[msg.seq].to_message(mav, t.system_id, t.component_id))
                 last_sent = max(last_sent, msg.seq)
             elif kind == "MISSION_ACK":
                 if msg.type != MissionResult.ACCEPTED:

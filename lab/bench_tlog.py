@@ -28,6 +28,7 @@ from depthpilot.wire import (
     Mode,
     accel_m_s2_to_mg,
     base_mode,
+    custom_mode,
     depth_m_to_alt_mm,
     rate_m_s_to_vz_cm_s,
     thrust_n_to_wire_control,
@@ -72,7 +73,7 @@ def _tick_messages(ap: mavlink.MAVLink, sim: mavlink.MAVLink, k: int) -> list[tu
     ]
     if k % 50 == 0:
         out += [(ap, ap.heartbeat_encode(VEHICLE_TYPE, AUTOPILOT_TYPE, base_mode(Mode.DEPTH_HOLD),
-                                         Mode.DEPTH_HOLD.value, mavlink.MAV_STATE_ACTIVE)),
+                                         custom_mode(Mode.DEPTH_HOLD), mavlink.MAV_STATE_ACTIVE)),
                 (sim, sim.heartbeat_encode(*SIM_HEARTBEAT_TYPE, 0, 0, mavlink.MAV_STATE_ACTIVE)),
                 (ap, ap.sys_status_encode(0x20000, 0x20000, 0x20000, 0, 0, -1, -1, 0, 0, 0, 0, 0, 0)),
                 (ap, ap.mission_current_encode(k // 5000))]

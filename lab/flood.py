@@ -21,7 +21,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from depthpilot.wire import AUTOPILOT_COMPID, Mode
+from depthpilot.wire import AUTOPILOT_COMPID, Mode, custom_mode
 from lab.fuzz_live import SYSID, AutopilotRun
 
 
@@ -50,7 +50,7 @@ def flood(target: str, frames: int, *, seconds: float | None = None) -> dict[str
             return {"target": target, "requests": sent, "flood_s": round(flood_s, 2),
                     "all_answered_s": round(answered_s, 2), "param_values": run.observed.types["PARAM_VALUE"],
                     "sitl_exchanges": sitl["exchanges"], "sitl_actuator_timeouts": sitl["actuator_timeouts"],
-                    "still_in_auto": mode == (run.start_mode[0], Mode.AUTO.value),
+                    "still_in_auto": mode == (run.start_mode[0], custom_mode(Mode.AUTO)),
                     "handler_faults": run.observed.faults_max}
         finally:
             run.close()

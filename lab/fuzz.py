@@ -33,6 +33,7 @@ from autopilot.app import AutopilotApp, AutopilotOptions
 from autopilot.config import AutopilotConfig
 from autopilot.params import PARAMS, ParamKind, ParamSpec
 from autopilot.supervisor import Mode
+from depthpilot import param_codec
 from depthpilot.dialect import encoder, mavlink
 from depthpilot.frames import FrameParser
 from depthpilot.link import MavEndpoint, MemoryTransport
@@ -225,8 +226,38 @@ def field_values(cls: Any, pick_float: Callable[[], float], pick_int: Callable[[
     return values
 
 
-def is_invalid_param_value(spec: ParamSpec, value: float) -> bool:
-    """True when PARAM_SET must refuse ``value`` for ``spec`` (whatever the other parameters)."""
+def is_invalid_param_value(spec: ParamSpec, value: float, param_type: int | None = None) -> bool:
+    """True when PARAM_SET must refuse ``param_value`` = ``value`` for ``spec`` (whatever the other
+    parameters), sent as ``param_type``; None: refused whatever ``param_type`` it is sent as.
+
+    Written from docs/parameters.md: REAL32 is read as a real, an integer type bytewise and only
+    for integer-valued parameters, any other type is refused. Through a float: a signalling-NaN
+    bit pattern reads as its quiet twin here (:func:`is_invalid_param_set` reads the frame).
+    """
+    if param_type is None:
+        return all(is_invalid_param_value(spec, value, t) for t in sorted(param_codec.CARRIED_TYPES))
+    if param_type not in param_codec.CARRIED_TYPES:
+        return True
+    if param_type == param_codec.REAL32:
+        return _invalid_setting(spec, float32(value))
+    if spec.kind is ParamKind.FLOAT:
+        return True
+    try:
+        return _invalid_setting(spec, param_codec.decode(value, param_type))
+    except ValueError:  # beyond float32: cannot be sent at all
+        return True
+
+
+def is_invalid_param_set(spec: ParamSpec, msg: Any) -> bool:
+    """:func:`is_invalid_param_value` for a parsed PARAM_SET, its value read exactly from its frame."""
+    param_type = int(msg.param_type)
+    if param_type not in param_codec.CARRIED_TYPES or param_type == param_codec.REAL32:
+        return is_invalid_param_value(spec, msg.param_value, param_type)
+    return spec.kind is ParamKind.FLOAT or _invalid_setting(spec, param_codec.decode_message(msg))
+
+
+def _invalid_setting(spec: ParamSpec, value: float) -> bool:
+    """Whether the real ``value`` (rounded for integer-valued parameters) is refused for ``spec``."""
     if not math.isfinite(value):
         return True
     if spec.kind is ParamKind.FLOAT:
@@ -348,12 +379,16 @@ class Generator:
             return Case("extreme_read_only", [self.any_message(rng.choice(types))], invalid=True)
         if r < 0.6:
             spec = rng.choice(PARAMS)
+            param_type = rng.choice((param_codec.REAL32, param_codec.INT32, rng.randint(0, 255)))
             value = self.f()
-            while not is_invalid_param_value(spec, value):
+            bytewise = ((param_codec.encode(int(spec.max_value) + 1, param_codec.INT32),
+                         param_codec.encode(int(spec.min_value) - 1, param_codec.INT32))
+                        if param_codec.is_integer_type(param_type) else ())
+            while not is_invalid_param_value(spec, value, param_type):
                 value = rng.choice((math.nan, math.inf, -math.inf, spec.max_value * 2 + 1, spec.min_value - 1,
-                                    -F32_MAX, F32_MAX, spec.max_value + 0.5 + rng.random() * 1e3))
+                                    -F32_MAX, F32_MAX, spec.max_value + 0.5 + rng.random() * 1e3, *bytewise))
             ts, tc = self.target() if rng.random() < 0.8 else self.wrong_target()
-            msg = gcs.param_set_encode(ts, tc, spec.name.encode(), value, rng.randint(0, 255))
+            msg = gcs.param_set_encode(ts, tc, spec.name.encode(), value, param_type)
             return Case("param_set_bad_value", [self.h.frame(msg)], invalid=True)
         if r < 0.7:
             name = self.b(16)
@@ -376,8 +411,8 @@ class Generator:
         if choice == 0:
             count = rng.randint(0, 0xFFFF) if wrong or mtype else rng.randint(MAX_ITEMS + 1, 0xFFFF)
             msg = gcs.mission_count_encode(ts, tc, count, mtype)
-        elif choice == 1:
-            msg = gcs.mission_clear_all_encode(ts, tc, mtype)
+        elif choice == 1:  # MAV_MISSION_TYPE_ALL (255) clears the mission: a valid change, not here
+            msg = gcs.mission_clear_all_encode(ts, tc, 254 if mtype == mavlink.MAV_MISSION_TYPE_ALL else mtype)
         elif choice == 2:
             seq = rng.randint(0, 0xFFFF) if wrong else rng.choice((0, n, n + 1, 0xFFFF, rng.randint(n, 0xFFFF)))
             msg = gcs.mission_set_current_encode(ts if wrong else rng.choice((0, SYSID)),
@@ -473,10 +508,13 @@ class Generator:
     def valid_param(self) -> Case:
         spec = self.rng.choice([s for s in PARAMS if not s.reboot_required])
         value = self.rng.uniform(spec.min_value, min(spec.max_value, spec.min_value + 100.0))
+        param_type = param_codec.REAL32
         if spec.kind is not ParamKind.FLOAT:
             value = float(self.rng.choice([c for c, _ in spec.choices]) if spec.choices
                           else self.rng.randint(int(spec.min_value), int(min(spec.max_value, 1000))))
-        msg = self.h.gcs.param_set_encode(SYSID, COMPID, spec.name.encode(), value, 9)
+            if self.rng.random() < 0.5:  # as MAVSDK and QGroundControl send it: INT32, bytewise
+                param_type = spec.param_type
+        msg = param_codec.param_set_message(SYSID, COMPID, spec.name.encode(), value, param_type)
         return Case("param_set_valid", [self.h.frame(msg)], invalid=False, param=(spec.name, value))
 
     def any_fields(self) -> Case:

@@ -57,6 +57,7 @@ from autopilot.commands import BASE_MODE_MAX, MAX_INTERVAL_US
 from autopilot.config import AutopilotConfig
 from autopilot.params import PARAMS, decode_param_id
 from autopilot.telemetry import STREAM_IDS, TelemetryRates
+from depthpilot import param_codec
 from depthpilot.dialect import encoder, mavlink
 from depthpilot.frames import FrameParser
 from depthpilot.missions import MissionItem, home_item, speed_item, waypoint_item
@@ -67,11 +68,15 @@ from depthpilot.wire import (
     HEAVE_CHANNEL,
     SITL_COMPID,
     Mode,
+    custom_mode,
     float32,
+    mode_from_custom,
+    mode_from_standard,
+    px4_custom_mode,
 )
 from depthpilot.zenoh_link import ZenohGroundEndpoint, ground_options
 from ground.mission_client import MissionClientError, Target, download, upload
-from lab.fuzz import SPECS, field_values, is_invalid_param_value, message_class
+from lab.fuzz import SPECS, field_values, is_invalid_param_set, message_class
 from lab.stack import Stack, StackConfig, free_tcp_port, free_udp_port, stop_process
 
 SYSID = 1
@@ -89,16 +94,18 @@ NON_ASCII = "Tiefe ü 深度 🌊".encode()
 GROUND_HANDLED = tuple(sorted({name[len("MAVLINK_MSG_ID_"):] for name in dir(mavlink)
                                if name.startswith("MAVLINK_MSG_ID_MISSION_")}
                               | {"PARAM_SET", "PARAM_REQUEST_READ", "PARAM_REQUEST_LIST", "COMMAND_LONG",
-                                 "SET_POSITION_TARGET_LOCAL_NED"}))
+                                 "COMMAND_INT", "SET_POSITION_TARGET_LOCAL_NED"}))
 """What the autopilot's ground links dispatch (every MISSION_* goes to the mission server)."""
 SIM_HANDLED = ("HIL_SENSOR", "HIL_STATE_QUATERNION", "DEBUG_FLOAT_ARRAY", "STATUSTEXT")
 """What the autopilot's simulator link handles (the last three are forwarded to the ground)."""
 SITL_HANDLED = ("HIL_ACTUATOR_CONTROLS",)
-IGNORED = ("HEARTBEAT", "COMMAND_INT", "SET_MODE", "PARAM_EXT_SET", "MANUAL_CONTROL", "SYSTEM_TIME",
+IGNORED = ("HEARTBEAT", "SET_MODE", "PARAM_EXT_SET", "MANUAL_CONTROL", "SYSTEM_TIME",
            "REQUEST_DATA_STREAM", "HIL_ACTUATOR_CONTROLS", "HIL_SENSOR", "STATUSTEXT")
 """Types sent although the receiver ignores them (a few, to check they are ignored)."""
 HANDLED_COMMANDS = (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_CMD_DO_SET_MODE,
-                    mavlink.MAV_CMD_MISSION_START, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL)
+                    mavlink.MAV_CMD_DO_SET_STANDARD_MODE, mavlink.MAV_CMD_MISSION_START,
+                    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_CMD_REQUEST_MESSAGE,
+                    mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, mavlink.MAV_CMD_GET_HOME_POSITION)
 MISSION_COMMANDS = (mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LOITER_TIME,
                     mavlink.MAV_CMD_DO_CHANGE_SPEED, mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_LOITER_UNLIM)
 PING_COMMANDS = tuple(range(33000, 34000))
@@ -174,7 +181,7 @@ class FrameFactory:
         if hasattr(msg, "time_usec") and self.time_hint_usec is not None and self.rng.random() < 0.4:
             msg.time_usec = self.time_hint_usec
         if self.rng.random() < 0.6:  # reach the checks behind the dispatch on the field
-            if name == "COMMAND_LONG":
+            if name in ("COMMAND_LONG", "COMMAND_INT"):
                 msg.command = self.rng.choice(HANDLED_COMMANDS)
             elif name in ("MISSION_ITEM", "MISSION_ITEM_INT"):
                 msg.command = self.rng.choice(MISSION_COMMANDS)
@@ -245,21 +252,31 @@ def valid_change(msg: Any, view: VehicleView) -> bool:
             and getattr(msg, "target_component", 0) in (0, AUTOPILOT_COMPID)):
         return False
     mtype = msg.get_type()
-    if mtype == "COMMAND_LONG" and msg.command in PING_COMMANDS:
+    if mtype in ("COMMAND_LONG", "COMMAND_INT") and msg.command in PING_COMMANDS:
         return True  # not a change, but would answer a ping: kept out of the fuzz too
     if mtype == "PARAM_SET":
         spec = SPECS.get(decode_param_id(msg.param_id))
-        return spec is not None and not is_invalid_param_value(spec, msg.param_value)
-    if mtype == "COMMAND_LONG":
-        p1, p2 = msg.param1, msg.param2
+        return spec is not None and not is_invalid_param_set(spec, msg)
+    if mtype in ("COMMAND_LONG", "COMMAND_INT"):  # the same commands either way
+        p1, p2, p3 = msg.param1, msg.param2, msg.param3
         cmd = msg.command
         if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
             return p1 in (0.0, 1.0)
         if cmd == mavlink.MAV_CMD_DO_SET_MODE:
             flags, number = _whole(p1), _whole(p2)
-            return (flags is not None and 0 <= flags <= BASE_MODE_MAX
-                    and bool(flags & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
-                    and number in {m.value for m in Mode})
+            if (flags is None or number is None or not 0 <= flags <= BASE_MODE_MAX
+                    or not flags & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or number < 0):
+                return False
+            if number <= 0xFF:  # PX4 main mode, p3 the sub mode (NaN = 0)
+                sub = 0 if math.isnan(p3) else _whole(p3)
+                if sub is None or not 0 <= sub <= 0xFF:
+                    return False
+                number = px4_custom_mode(number, sub)
+            mode = mode_from_custom(number)
+            return mode is not None and mode is not Mode.DISARMED
+        if cmd == mavlink.MAV_CMD_DO_SET_STANDARD_MODE:
+            standard = _whole(p1)
+            return standard is not None and mode_from_standard(standard) is not None
         if cmd == mavlink.MAV_CMD_MISSION_START:
             first, last = _whole(p1), _whole(p2)
             return first is not None and last is not None and first >= 0 and last >= 0
@@ -275,7 +292,7 @@ def valid_change(msg: Any, view: VehicleView) -> bool:
     if mtype == "MISSION_COUNT":  # 0 clears; any other count starts an upload
         return msg.mission_type == mavlink.MAV_MISSION_TYPE_MISSION
     if mtype == "MISSION_CLEAR_ALL":
-        return msg.mission_type == mavlink.MAV_MISSION_TYPE_MISSION
+        return msg.mission_type in (mavlink.MAV_MISSION_TYPE_MISSION, mavlink.MAV_MISSION_TYPE_ALL)
     if mtype == "MISSION_SET_CURRENT":
         return 0 < msg.seq < view.items
     return False
@@ -546,7 +563,7 @@ class AutopilotRun:
             msg = self.link.recv(0.2)
             if msg is not None and msg.get_type() == "PARAM_VALUE":
                 count = msg.param_count
-                values[msg.param_index] = (decode_param_id(msg.param_id), float(msg.param_value))
+                values[msg.param_index] = (decode_param_id(msg.param_id), param_codec.decode_message(msg))
                 quiet_until = time.monotonic() + 0.5
             elif count is not None and time.monotonic() > quiet_until:
                 for index in set(range(count)) - set(values):
@@ -565,7 +582,7 @@ class AutopilotRun:
             echo = self.link.wait_for(lambda m: m.get_type() == "PARAM_VALUE"
                                       and decode_param_id(m.param_id) == name, 2.0)
             if echo is not None:
-                return float(echo.param_value)
+                return param_codec.decode_message(echo)
         raise FuzzError(f"no PARAM_VALUE for {name}")
 
     def command(self, cmd: int, *params: float, timeout_s: float = 30.0) -> int:
@@ -628,7 +645,7 @@ class AutopilotRun:
             raise FuzzError("MISSION_START refused")
         self.start_params = self.read_params()
         self.start_mode = self._mode()
-        if self.start_mode[1] != Mode.AUTO.value:
+        if self.start_mode[1] != custom_mode(Mode.AUTO):
             raise FuzzError(f"not in AUTO after MISSION_START: {self.start_mode}")
 
     def _mode(self) -> tuple[int, int]:

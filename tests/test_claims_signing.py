@@ -176,11 +176,11 @@ def test_gcs_udp_link_accepts_only_signed_commands_and_signs_its_telemetry(tmp_p
             # the three refused frames would arrive before the marker's.
             signed = standard_sender(key, now_ticks())
             mark = len(gcs.log)
-            gcs.send(_command(signed, pymav.MAV_CMD_REQUEST_MESSAGE, float(pymav.MAVLINK_MSG_ID_HEARTBEAT)))
+            gcs.send(_command(signed, pymav.MAV_CMD_NAV_TAKEOFF))
             marker = gcs.wait_for(_is("COMMAND_ACK"), 10)
             assert marker is not None, "a correctly signed COMMAND_LONG got no COMMAND_ACK"
             acks = [(m.command, m.result) for m in gcs.log[mark:] if m.get_type() == "COMMAND_ACK"]
-            assert acks == [(pymav.MAV_CMD_REQUEST_MESSAGE, pymav.MAV_RESULT_UNSUPPORTED)]
+            assert acks == [(pymav.MAV_CMD_NAV_TAKEOFF, pymav.MAV_RESULT_UNSUPPORTED)]
             assert (marker.target_system, marker.target_component) == (GROUND_SYSID, GROUND_COMPID)
             # The refused requests did nothing: SCALED_PRESSURE still streams.
             assert gcs.wait_for(_is("SCALED_PRESSURE"), 5) is not None

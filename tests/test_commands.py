@@ -14,7 +14,7 @@ from autopilot.supervisor import DepthAutopilot, Failsafe, Mission, Mode
 from autopilot.telemetry import STREAM_IDS, TelemetryRates, TelemetryScheduler
 from autopilot.trajectory import Waypoint
 from depthpilot.dialect import encoder, mavlink
-from depthpilot.wire import base_mode
+from depthpilot.wire import base_mode, set_mode_params
 
 P_2M = 101_325.0 + 1025.0 * 9.80665 * 2.0
 EXTREMES = (math.nan, math.inf, -math.inf, 1e30, -1e30, 3.4028235e38, -3.4028235e38, 2.0**31, -(2.0**31),
@@ -56,11 +56,11 @@ def test_arm_disarm_takes_exactly_0_or_1(value: float) -> None:
     assert _state(core, tlm)[0] is Mode.DISARMED
 
 
-@pytest.mark.parametrize("field", [0, 1])
+@pytest.mark.parametrize("field", [0, 1, 2])
 @pytest.mark.parametrize("value", EXTREMES)
 def test_set_mode_refuses_non_integer_and_unknown_values(field: int, value: float) -> None:
     core, tlm = _vehicle(armed=True)
-    params = [float(base_mode(Mode.AUTO)), float(Mode.AUTO.value)]
+    params = list(set_mode_params(Mode.AUTO))  # flags, PX4 main mode, sub mode
     params[field] = value
     result = _command(core, tlm, mavlink.MAV_CMD_DO_SET_MODE, *params)
     assert result == mavlink.MAV_RESULT_DENIED
@@ -69,9 +69,11 @@ def test_set_mode_refuses_non_integer_and_unknown_values(field: int, value: floa
 
 def test_set_mode_needs_the_custom_mode_flag() -> None:
     core, tlm = _vehicle(armed=True)
+    _, main, sub = set_mode_params(Mode.AUTO)
     without_flag = float(base_mode(Mode.AUTO) & ~mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
-    assert _command(core, tlm, mavlink.MAV_CMD_DO_SET_MODE, without_flag, 2.0) == mavlink.MAV_RESULT_DENIED
-    assert _command(core, tlm, mavlink.MAV_CMD_DO_SET_MODE, float(base_mode(Mode.AUTO)), 2.0) == \
+    result = _command(core, tlm, mavlink.MAV_CMD_DO_SET_MODE, without_flag, main, sub)
+    assert result == mavlink.MAV_RESULT_DENIED
+    assert _command(core, tlm, mavlink.MAV_CMD_DO_SET_MODE, float(base_mode(Mode.AUTO)), main, sub) == \
         mavlink.MAV_RESULT_ACCEPTED
     assert _state(core, tlm)[0] is Mode.AUTO
 

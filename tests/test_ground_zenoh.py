@@ -14,6 +14,7 @@ import pytest
 from depthpilot.debug_arrays import CTRL
 from depthpilot.dialect import mavlink
 from depthpilot.frames import SequenceCounter
+from depthpilot.wire import Mode, custom_mode
 from depthpilot.zenoh_link import ground_options
 from ground.logread import read_flight
 from ground.recorder import BackgroundRecording
@@ -60,12 +61,12 @@ def test_discovery_arm_ack_and_refusal(live_stack: tuple[Stack, int]) -> None:
         assert result == mavlink.MAV_RESULT_ACCEPTED
         hb = vehicle.wait_for(lambda m: m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1
                               and m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 3)
-        assert hb is not None and hb.custom_mode == 1  # DEPTH_HOLD
+        assert hb is not None and hb.custom_mode == custom_mode(Mode.DEPTH_HOLD)
         assert vehicle.command(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_DENIED
         assert vehicle.command(mavlink.MAV_CMD_DO_SET_MODE, 1.0, 42.0) == mavlink.MAV_RESULT_DENIED
         assert vehicle.command(mavlink.MAV_CMD_NAV_TAKEOFF) == mavlink.MAV_RESULT_UNSUPPORTED
         hb = vehicle.wait_for(lambda m: m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1, 3)
-        assert hb is not None and hb.custom_mode == 1  # still DEPTH_HOLD
+        assert hb is not None and hb.custom_mode == custom_mode(Mode.DEPTH_HOLD)  # still
     finally:
         vehicle.close()
     disarm = ground(port, "disarm")

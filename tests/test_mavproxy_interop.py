@@ -32,7 +32,7 @@ class MavproxyPipe:
         assert exe is not None, "MAVProxy is a test dependency: pip install '.[test]'"
         self.proc = subprocess.Popen(
             [exe, f"--master={master}", "--state-basedir", str(state_dir),
-             "--default-modules", "wp,param,cmdlong"],
+             "--default-modules", "wp,param,cmdlong,arm"],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1,
             start_new_session=True)  # its own process group: close() stops whatever it started too
         self.lines: queue.Queue[str] = queue.Queue()
@@ -87,10 +87,26 @@ def test_mavproxy_wp_load_and_param_set(tmp_path: Path) -> None:
                 mavproxy.send("param show SMC_K")
                 shown = mavproxy.expect("SMC_K", 2)
             assert shown is not None and "14.5" in shown
+            # An integer parameter (INT32 bytewise on the wire, which MAVProxy reads as a raw float
+            # for a non-PX4 autopilot): its REAL32 set is echoed REAL32, so MAVProxy sees 7.
+            mavproxy.send("param set EST_GATE_RST 7")
+            shown = None
+            deadline = time.monotonic() + 15
+            while time.monotonic() < deadline and (shown is None or shown.split()[-1:] != ["7.0"]):
+                mavproxy.send("param show EST_GATE_RST")
+                shown = mavproxy.expect("EST_GATE_RST", 2)
+            assert shown is not None and shown.split()[-1] == "7.0", shown
+            assert mavproxy.expect("Failed to set", 1) is None
+            # Arming as MAVProxy does it (COMMAND_LONG ARM_DISARM p1 = 1), and disarming.
+            mavproxy.send("arm throttle")
+            assert mavproxy.expect("armed: depth hold", 15) is not None
+            mavproxy.send("disarm")
+            assert mavproxy.expect("disarmed", 15) is not None
         finally:
             mavproxy.close()
         # Checked on the other ground link, over Zenoh.
         assert _cli_ok(zenoh_port, "param", "get", "SMC_K").split() == ["SMC_K", "14.5"]
+        assert _cli_ok(zenoh_port, "param", "get", "EST_GATE_RST").split() == ["EST_GATE_RST", "7"]
         back = tmp_path / "back.txt"
         _cli_ok(zenoh_port, "mission", "download", str(back))
         assert load_mission_file(back) == load_mission_file(wpl)

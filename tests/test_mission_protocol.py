@@ -369,8 +369,9 @@ def test_server_retries_then_gives_up_keeping_the_old_mission() -> None:
         for msg in server.tick(now_s):
             requests.append((round(now_s, 2), msg.get_type(), getattr(msg, "seq", None),
                              getattr(msg, "type", None)))
-    assert requests[:3] == [(10.5, "MISSION_REQUEST_INT", 0, None), (11.0, "MISSION_REQUEST_INT", 0, None),
-                            (11.5, "MISSION_REQUEST_INT", 0, None)]
+    # A partner of unknown flavour: each retry alternates (docs/missions.md, "Clients without MISSION_INT").
+    assert requests[:3] == [(10.5, "MISSION_REQUEST", 0, None), (11.0, "MISSION_REQUEST_INT", 0, None),
+                            (11.5, "MISSION_REQUEST", 0, None)]
     assert requests[-1] == (12.0, "MISSION_ACK", None, MissionResult.OPERATION_CANCELLED)
     assert len(requests) == 5  # 3 re-requests, STATUSTEXT, ACK
     assert requests[3][1] == "STATUSTEXT"
@@ -382,9 +383,9 @@ def test_server_retries_then_gives_up_keeping_the_old_mission() -> None:
 def test_progress_restarts_the_retry_budget() -> None:
     server = make_server(Vehicle(), timeout_s=1.0, retries=1)
     server.handle(wire(GCS_MAV.mission_count_encode(1, 1, 2)), 0.0)
-    assert [m.get_type() for m in server.tick(1.0)] == ["MISSION_REQUEST_INT"]
+    assert [m.get_type() for m in server.tick(1.0)] == ["MISSION_REQUEST"]  # alternated: flavour unknown
     out = server.handle(wire(home_item().to_message(GCS_MAV, 1, 1)), 1.5)
-    assert [(m.get_type(), m.seq) for m in out] == [("MISSION_REQUEST_INT", 1)]
+    assert [(m.get_type(), m.seq) for m in out] == [("MISSION_REQUEST_INT", 1)]  # the item fixed INT
     assert [m.get_type() for m in server.tick(2.5)] == ["MISSION_REQUEST_INT"]
     assert [m.get_type() for m in server.tick(3.5)] == ["STATUSTEXT", "MISSION_ACK"]
 
@@ -499,3 +500,15 @@ def test_client_gives_up_when_the_vehicle_goes_silent_mid_upload() -> None:
 def test_client_refuses_misnumbered_items() -> None:
     with pytest.raises(MissionClientError, match="seq"):
         mission_client.upload(DeadLink(), GCS_MAV, [waypoint_item(1, 1.0)])
+
+
+def test_the_ground_client_answers_a_float_request_with_mission_item_int() -> None:
+    """The vehicle's first MISSION_REQUEST_INT lost: its retry is a MISSION_REQUEST (float). Our
+    client answers it with MISSION_ITEM_INT, as QGC and MAVProxy do, so global x/y stay exact."""
+    net, _ = net_and_vehicle(drop_types=("MISSION_REQUEST_INT",))
+    items = sample_items()
+    mission_client.upload(net, net.gcs_mav, items, **client_kwargs(net))
+    assert "MISSION_REQUEST" in net.received
+    assert "MISSION_ITEM" not in net.sent and net.sent.count("MISSION_ITEM_INT") == len(items)
+    assert net.server.items == tuple(items)
+    assert net.server.items[3].x == 473977420  # degE7, exact

@@ -29,6 +29,7 @@ from autopilot.params import (
     resolve_path,
 )
 from autopilot.telemetry import TelemetryRates
+from depthpilot import param_codec
 from depthpilot.dialect import mavlink
 from depthpilot.presets import PRESETS, preset_document
 
@@ -342,7 +343,8 @@ def test_request_list_returns_all() -> None:
     assert [m.param_id for m in replies] == list(store.names())
     assert [m.param_index for m in replies] == list(range(len(store)))
     assert {m.param_count for m in replies} == {len(store)}
-    assert all(m.param_value == f32(store.get(m.param_id)) for m in replies)
+    assert all(m.param_type == store.spec(m.param_id).param_type for m in replies)
+    assert all(param_codec.decode_message(m) == f32(store.get(m.param_id)) for m in replies)
 
 
 def test_request_read_by_name_and_index() -> None:
@@ -351,8 +353,12 @@ def test_request_read_by_name_and_index() -> None:
     assert (by_name.param_id, by_name.param_value) == ("ASMC_MU1", f32(3.7))
     (by_index,) = _handle(store, _gcs().param_request_read_encode(SYSID, COMPID, b"", 0))
     assert by_index.param_id == store.names()[0] and by_index.param_index == 0
-    assert _handle(store, _gcs().param_request_read_encode(SYSID, COMPID, b"NOPE", -1)) == []
-    assert _handle(store, _gcs().param_request_read_encode(SYSID, COMPID, b"", len(store))) == []
+    (unknown,) = _handle(store, _gcs().param_request_read_encode(SYSID, COMPID, b"NOPE", -1))
+    assert (unknown.get_type(), unknown.param_id, unknown.param_index, unknown.error) == (
+        "PARAM_ERROR", "NOPE", -1, mavlink.MAV_PARAM_ERROR_DOES_NOT_EXIST)
+    (past_end,) = _handle(store, _gcs().param_request_read_encode(SYSID, COMPID, b"", len(store)))
+    assert (past_end.get_type(), past_end.param_id, past_end.param_index, past_end.error) == (
+        "PARAM_ERROR", "", len(store), mavlink.MAV_PARAM_ERROR_DOES_NOT_EXIST)
 
 
 def test_param_set_accepted_and_refused() -> None:
@@ -363,18 +369,23 @@ def test_param_set_accepted_and_refused() -> None:
     assert store.config.smc.gain_n == 21.0
     replies = _handle(store, _gcs().param_set_encode(SYSID, COMPID, b"SMC_K", -3.0,
                                                       mavlink.MAV_PARAM_TYPE_REAL32))
-    assert replies[0].param_value == 21.0  # refused: the value in force
-    assert replies[1].get_type() == "STATUSTEXT" and "SMC_K" in replies[1].text
+    assert [m.get_type() for m in replies] == ["PARAM_ERROR", "PARAM_VALUE", "STATUSTEXT"]
+    assert (replies[0].param_id, replies[0].error) == ("SMC_K", mavlink.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE)
+    assert replies[1].param_value == 21.0  # refused: the value in force
+    assert replies[2].text == "SMC_K refused: -3 outside 0 .. 10000"
     assert store.config.smc.gain_n == 21.0
     (refused,) = _handle(store, _gcs().param_set_encode(SYSID, COMPID, b"ASMC_LAMBDA", 0.9,
-                                                         mavlink.MAV_PARAM_TYPE_REAL32))[:1]
+                                                         mavlink.MAV_PARAM_TYPE_REAL32))[1:2]
     assert refused.param_value == f32(0.6)
-    # integer types are read as reals (C cast) and rounded
+    # REAL32 for an integer parameter: the real, rounded (what MAVProxy sends), echoed REAL32
     (code,) = _handle(store, _gcs().param_set_encode(SYSID, COMPID, b"CTRL_TYPE", 2.0,
-                                                      mavlink.MAV_PARAM_TYPE_INT32))
-    assert code.param_value == 2.0 and store.config.controller.value == "pid"
-    assert _handle(store, _gcs().param_set_encode(SYSID, COMPID, b"NOPE", 1.0,
-                                                   mavlink.MAV_PARAM_TYPE_REAL32)) == []
+                                                      mavlink.MAV_PARAM_TYPE_REAL32))
+    assert (code.param_type, code.param_value) == (mavlink.MAV_PARAM_TYPE_REAL32, 2.0)
+    assert store.config.controller.value == "pid"
+    (nope,) = _handle(store, _gcs().param_set_encode(SYSID, COMPID, b"NOPE", 1.0,
+                                                      mavlink.MAV_PARAM_TYPE_REAL32))
+    assert (nope.get_type(), nope.param_id, nope.param_index, nope.error) == (
+        "PARAM_ERROR", "NOPE", -1, mavlink.MAV_PARAM_ERROR_DOES_NOT_EXIST)
 
 
 def test_targeting() -> None:

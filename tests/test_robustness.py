@@ -135,7 +135,7 @@ def test_a_failing_command_handler_answers_failed_and_the_loop_goes_on(
     def boom(*_: Any) -> Any:
         raise RuntimeError("bug")
 
-    monkeypatch.setattr(app_module, "handle_command_long", boom)
+    monkeypatch.setattr(app_module, "handle_command", boom)
     arm = vehicle.ground.command_long_encode(SYSID, AUTOPILOT_COMPID, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
                                              1, 0, 0, 0, 0, 0, 0)
     replies = vehicle.request(arm)
