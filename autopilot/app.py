@@ -88,6 +88,11 @@ GROUND_BUDGET_S = 0.005
 Beyond it the rest waits in the link's queue: at 100 Hz, half of each control period stays free
 for the simulator link however hard the ground links are flooded."""
 
+IDLE_STEP_EVERY_S = 0.1
+"""While the simulator link is lost: how often (wall s) the core is stepped so commands apply."""
+IDLE_STATE_EVERY_S = 1.0
+"""While the simulator link is lost: SYS_STATUS, MISSION_CURRENT and CURRENT_MODE every second."""
+
 SPIN_S = 0.001
 """Busy-poll window before sleeping on the simulator link (s): in fast lockstep the next
 HIL_SENSOR arrives within ~100 us; in real time this costs ~10 % of a core at 100 Hz."""
@@ -196,6 +201,7 @@ class AutopilotApp:
         self.time_resets = 0
         """Simulator time restarts: HIL_SENSOR time going back or flagged reset (errors_count4)."""
         self._last_fault_text = -math.inf
+        self._last_idle_step = self._last_idle_state = -math.inf
         self._last_mode = self.core.mode
         """Mode of the previous control step: a change is announced by CURRENT_MODE at once."""
         self._truth: Any = None
@@ -335,12 +341,37 @@ class AutopilotApp:
                     self._refuse(link, msg)
                 if time.perf_counter() > deadline:
                     break
+        if self._link_lost:
+            try:
+                self._idle_step(time.monotonic())
+            except Exception as exc:
+                self._fault(None, exc)
         if self._mission_link is not None:
             try:
                 for reply in self.missions.tick(time.monotonic()):
                     self._mission_link.send(reply)
             except Exception as exc:
                 self._fault(None, exc)
+
+    def _idle_step(self, now: float) -> None:
+        """The simulator is silent, so no control step comes: step the core on the wall clock
+        (simulated time standing still, no sample; the sensor failsafe is active, so no control
+        law runs) so that commands still take effect, and send the state messages (SYS_STATUS,
+        MISSION_CURRENT, CURRENT_MODE) at 1 Hz, which otherwise follow simulated time."""
+        if now - self._last_idle_step < IDLE_STEP_EVERY_S or self._last_time_usec is None:
+            return
+        self._last_idle_step = now
+        step = self.core.step(usec_to_s(self._last_time_usec), None)
+        self._announce(step.events)
+        if step.mode is not self._last_mode:
+            self._last_mode = step.mode
+            self.publish(current_mode(self.mav, step.mode))
+        if now - self._last_idle_state >= IDLE_STATE_EVERY_S:
+            self._last_idle_state = now
+            for msg_id in (mavlink.MAVLINK_MSG_ID_SYS_STATUS, mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,
+                           mavlink.MAVLINK_MSG_ID_CURRENT_MODE):
+                for msg in self._requested(msg_id, 0.0)[1]:
+                    self.publish(msg)
 
     # -- faults: the last net under the per-field validation -----------------------------------------
 
@@ -403,9 +434,14 @@ class AutopilotApp:
             self._announce([Event(Severity.WARNING, f"guided depth {z} m refused")])
 
     def _mission_seq_total(self) -> tuple[int, int]:
-        """MISSION_CURRENT's seq (the item flown in AUTO, else the one AUTO starts from) and total."""
-        items = self.missions.items
-        seq = self.core.mission_seq if self.core.mode is Mode.AUTO else self.missions.current_seq
+        """MISSION_CURRENT's seq (the item flown in AUTO, else the one AUTO starts or resumes at) and
+        total (items after home)."""
+        items, core = self.missions.items, self.core
+        if core.mode is Mode.AUTO:
+            seq = core.mission_seq
+        else:  # the item AUTO would fly first: a paused mission's, else the mission's current one
+            resume = core.resume_seq
+            seq = resume if resume is not None else self.missions.current_seq
         return seq, len(items) - 1 if items else NO_MISSION_TOTAL
 
     def _requested(self, msg_id: int, param2: float) -> tuple[int, list[Any]]:
@@ -470,17 +506,27 @@ class AutopilotApp:
         else:
             self.core.set_mission(mission)
         self._boot_events = []
+        # Home may have moved (item 0): tell every ground station, as MAVSDK asks only at connect.
+        self.publish(home_position(self.mav, items, self._last_time_usec or 0))
 
     def _on_mission_message(self, link: Any, msg: Any) -> None:
-        before = self.missions.current_seq
         self._mission_link = link
-        for reply in self.missions.handle(msg, time.monotonic()):
-            link.send(reply)
-        if self.missions.current_seq != before and self.missions.items:
-            # MISSION_SET_CURRENT: AUTO (re)starts from that item.
+        replies = self.missions.handle(msg, time.monotonic())
+        accepted_seq: int | None = None
+        missions = self.missions
+        if msg.get_type() == "MISSION_SET_CURRENT" and missions.items and missions.current_seq == msg.seq:
+            # The mission from that item (0, home, stands for the first): at once in AUTO, else
+            # when AUTO is entered. The answer names the item asked for, as clients wait for it.
+            accepted_seq = msg.seq
             with contextlib.suppress(MissionItemError, CommandRefusedError):
                 self.core.set_mission(Mission.from_legs(decode_items(
-                    self.missions.items, self.config.depth_limit_m, from_seq=self.missions.current_seq)))
+                    self.missions.items, self.config.depth_limit_m, from_seq=max(msg.seq, 1))))
+        for reply in replies:
+            if reply.get_type() == "MISSION_CURRENT":  # with the vehicle's state fields
+                seq, total = self._mission_seq_total()
+                reply = mission_current(self.mav, seq if accepted_seq is None else accepted_seq, total,
+                                        self.core.mode)
+            link.send(reply)
 
     def _apply_params(self) -> None:
         """Parameters changed: new settings take effect from the next control step."""

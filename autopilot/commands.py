@@ -25,16 +25,18 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from autopilot.supervisor import CommandRefusedError, DepthAutopilot, Mode, Refusal
+from autopilot.supervisor import CommandRefusedError, DepthAutopilot, Refusal
 from autopilot.telemetry import TelemetryScheduler
 from depthpilot.dialect import mavlink
 from depthpilot.wire import (
     ARM_PARAM,
     DISARM_PARAM,
+    Severity,
     mode_from_custom,
     mode_from_standard,
     mode_info,
     px4_custom_mode,
+    statustext_bytes,
 )
 
 _RESULT = {Refusal.DENIED: mavlink.MAV_RESULT_DENIED,
@@ -45,6 +47,9 @@ MAX_INTERVAL_US = 2**31 - 1
 """Longest MAV_CMD_SET_MESSAGE_INTERVAL accepted (MESSAGE_INTERVAL.interval_us is an int32)."""
 BASE_MODE_MAX = 0xFF
 """DO_SET_MODE param1 is a MAV_MODE_FLAG bit set: a uint8."""
+_COMMAND_NAMES = {mavlink.MAV_CMD_COMPONENT_ARM_DISARM: "arm/disarm", mavlink.MAV_CMD_DO_SET_MODE: "mode",
+                  mavlink.MAV_CMD_DO_SET_STANDARD_MODE: "mode", mavlink.MAV_CMD_MISSION_START: "mission start"}
+"""How a refused command is named in its STATUSTEXT."""
 PX4_MODE_BYTE_MAX = 0xFF
 """DO_SET_MODE param2 up to this is a PX4 main mode (param3 its sub mode); above, a whole custom_mode."""
 MAX_MESSAGE_ID = 0xFFFFFF
@@ -114,7 +119,7 @@ def _command(core: DepthAutopilot, telemetry: TelemetryScheduler, cmd: int, p: t
         first, last = whole_number(p[0]), whole_number(p[1])
         if first is None or last is None or first < 0 or last < 0:
             return mavlink.MAV_RESULT_DENIED, []
-        core.set_mode(Mode.AUTO)
+        core.restart_mission()  # from the first item, even while flying (DO_SET_MODE AUTO resumes)
         return mavlink.MAV_RESULT_ACCEPTED, []
     if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
         msg_id, interval = whole_number(p[0]), p[1]
@@ -150,8 +155,10 @@ def handle_command(core: DepthAutopilot, telemetry: TelemetryScheduler, mav: mav
     message it asked for (MAV_CMD_REQUEST_MESSAGE and its kin: once, after an ACCEPTED ACK)."""
     try:
         result, out = _command(core, telemetry, msg.command, command_params(msg), request)
-    except CommandRefusedError as exc:
-        result, out = _RESULT[exc.reason], []
+    except CommandRefusedError as exc:  # a refusal with a reason: say it (ArduPilot's habit)
+        what = _COMMAND_NAMES.get(msg.command, "command")
+        text = statustext_bytes(f"{what} refused: {exc}")
+        return [command_ack(mav, msg, _RESULT[exc.reason]), mav.statustext_encode(Severity.WARNING, text)]
     return [command_ack(mav, msg, result), *(out if result == mavlink.MAV_RESULT_ACCEPTED else ())]
 
 

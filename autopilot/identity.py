@@ -63,8 +63,9 @@ def autopilot_version(mav: mavlink.MAVLink, sysid: int, version: str | None = No
     """AUTOPILOT_VERSION of this autopilot (``version`` defaults to the installed package's)."""
     version = version or package_version()
     uid, uid2 = vehicle_uid(sysid)
-    custom = version.encode("ascii", "replace")[:8].ljust(8, b"\0")  # flight_custom_version: uint8[8]
-    return mav.autopilot_version_encode(CAPABILITIES, flight_sw_version(version), 0, 0, 0, list(custom),
+    # flight_custom_version is "commonly the first 8 bytes of the git hash", and clients read it so
+    # (MAVSDK shows bytes 2..0 as a vendor version): an installed package has no hash, so zeros.
+    return mav.autopilot_version_encode(CAPABILITIES, flight_sw_version(version), 0, 0, 0, [0] * 8,
                                         [0] * 8, [0] * 8, 0, 0, uid, list(uid2))
 
 

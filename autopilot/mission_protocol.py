@@ -21,6 +21,7 @@ docs/missions.md ("Protocol", "Clients without MISSION_INT").
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -28,6 +29,9 @@ from typing import Any, ClassVar
 from depthpilot.dialect import mavlink
 from depthpilot.missions import HOME_SEQ, NO_MISSION_TOTAL, MissionItem, MissionItemError, MissionResult
 from depthpilot.wire import Severity, addressed_to, statustext_bytes
+
+REFUSAL_TEXT_EVERY_S = 1.0
+"""At most one 'no item N to make current' STATUSTEXT per second."""
 
 CommitFn = Callable[[tuple[MissionItem, ...]], None]
 """Validate and install a complete item list (empty for a clear); raise MissionItemError to refuse."""
@@ -112,6 +116,7 @@ class MissionServer:
         self._upload: _Upload | None = None
         self._finished: _Finished | None = None
         self._download: _Download | None = None
+        self._refusal_text_s = -math.inf
         self._flavours: dict[Partner, Flavour] = {}
         """Upload flavour per partner, from its last completed upload or its download requests."""
 
@@ -141,7 +146,9 @@ class MissionServer:
         return 1 if len(self._items) > 1 else 0
 
     def _valid_current(self, seq: int) -> bool:
-        return HOME_SEQ < seq < len(self._items)
+        """An item after home, or home itself standing for the first item (PX4 numbers missions
+        without a home item, so its users, and MAVSDK, restart a mission with item 0)."""
+        return len(self._items) > 1 and HOME_SEQ <= seq < len(self._items)
 
     def flavour_of(self, partner: Partner) -> Flavour | None:
         """The flavour the next upload from ``partner`` starts with if known (None: INT, alternating)."""
@@ -356,8 +363,13 @@ class MissionServer:
 
     def _on_set_current(self, msg: Any, partner: Partner, now_s: float) -> list[Any]:
         if not self._valid_current(msg.seq):
-            return [self._statustext(f"mission: no item {msg.seq} to make current"),
-                    self.mission_current_message()]
+            # The MISSION_CURRENT in force answers; the warning at most once a second, as a client
+            # that retries on the unchanged answer could otherwise make a storm of it.
+            out = [self.mission_current_message()]
+            if now_s - self._refusal_text_s >= REFUSAL_TEXT_EVERY_S or now_s < self._refusal_text_s:
+                self._refusal_text_s = now_s
+                out.insert(0, self._statustext(f"mission: no item {msg.seq} to make current"))
+            return out
         self._current_seq = msg.seq
         return [self.mission_current_message()]
 

@@ -23,7 +23,7 @@ Wire convention (the MAVLink standard's, bytewise, as MAVSDK, QGroundControl and
 INT, BOOL or ENUM one as ``MAV_PARAM_TYPE_INT32`` whose ``param_value`` holds the int32's 4 bytes
 (not the float nearest to it). A PARAM_SET is read by its ``param_type``: an integer type (INT32,
 or INT8 .. UINT32) bytewise, for integer-valued parameters only (TYPE_MISMATCH for a FLOAT one);
-REAL32 as a real for every parameter, rounded for integer-valued ones (ArduPilot's C cast: what
+REAL32 as a real for every parameter, which must be whole for integer-valued ones (C cast: what
 MAVProxy and pymavlink send); any other type is a TYPE_MISMATCH. The resolution of a real is
 float32, so a value whose float32 equals the one in force is a no-op, and one whose float32 equals
 the base value restores the base value exactly (a GCS writing back what it displays changes
@@ -96,7 +96,7 @@ class ParamKind(enum.Enum):
 
     FLOAT = "float"
     INT = "int"
-    """Rounded to the nearest integer (Python ``round``: halves to even)."""
+    """A whole number (a non-whole value is refused, never rounded)."""
     BOOL = "bool"
     """0 = false, 1 = true."""
     ENUM = "enum"
@@ -452,6 +452,8 @@ class ParamStore:
                 raise ParamError(spec.name, f"{_fmt(value)} outside {spec.range_text()}", error=out_of_range)
             value = min(max(value, spec.min_value), spec.max_value)
             return value, value
+        if value != round(value):  # 1.6 is no controller code: refused, not rounded into one
+            raise ParamError(spec.name, f"{_fmt(value)} is not a whole number", error=out_of_range)
         code = round(value)
         if spec.kind is ParamKind.ENUM:
             for c, enum_value in spec.choices:
@@ -563,7 +565,7 @@ def param_value_msg(store: ParamStore, mav: mavlink.MAVLink, name: str, *,
 def param_set_value(spec: ParamSpec, msg: Any) -> float:
     """The value a PARAM_SET for ``spec`` asks for, read by its ``param_type``.
 
-    REAL32: the real (C cast; rounded later for integer-valued parameters). An integer type for
+    REAL32: the real (C cast; refused later unless whole for integer-valued parameters). An integer type for
     an INT, BOOL or ENUM parameter: the integer in the 4 bytes (bytewise). Anything else (an
     integer type for a FLOAT parameter, REAL64, INT64, UINT64, unknown codes) raises
     :class:`ParamError` with TYPE_MISMATCH.
@@ -601,7 +603,7 @@ def handle_param_message(store: ParamStore, mav: mavlink.MAVLink, msg: Any, *, s
       negative); an unknown index or name gets PARAM_ERROR DOES_NOT_EXIST with the ``param_id``
       asked and the ``param_index`` asked (-1 when asked by name).
     * PARAM_SET (value read by :func:`param_set_value`): PARAM_VALUE with the value in force
-      afterwards (integers rounded) when accepted. When refused: PARAM_ERROR first (so that a
+      afterwards when accepted. When refused: PARAM_ERROR first (so that a
       client such as MAVSDK reports the error rather than resending on the unchanged value),
       then the PARAM_VALUE in force, then (``explain_refusals``) a STATUSTEXT warning with the
       reason. Codes: :class:`~depthpilot.param_codec.ParamErrorCode`. An unknown name gets

@@ -115,9 +115,13 @@ class Disarm:
 
 @dataclass(frozen=True, slots=True)
 class SetMode:
-    """Switch to a flying mode (validated: armed, AUTO with a mission)."""
+    """Switch to a flying mode (validated: armed, AUTO with a mission).
+
+    AUTO resumes a paused mission at the item it was flying to; ``restart`` flies it from its
+    first item (MAV_CMD_MISSION_START, a new mission during AUTO)."""
 
     mode: Mode
+    restart: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -182,6 +186,8 @@ class DepthAutopilot:
         self.reached: list[int] = []
         """Mission items reached since the last step (drained into MISSION_ITEM_REACHED)."""
         self._next_waypoint = 0
+        self._first_waypoint = 0
+        """Index of the waypoint the trajectory being flown starts at (a resumed mission: > 0)."""
         self._mission_complete = False
         self._flying: Mission | None = None
         self._guided_depth_m: float | None = None
@@ -241,6 +247,25 @@ class DepthAutopilot:
             self.check_mission(self.mission)
         self._pending.append(SetMode(mode))
 
+    def restart_mission(self) -> None:
+        """Fly the mission from its first item, now (also while flying it)."""
+        if not self._arming():
+            raise CommandRefusedError(Refusal.DENIED, "arm first")
+        self.check_mission(self.mission)
+        self._pending.append(SetMode(Mode.AUTO, restart=True))
+
+    @property
+    def resume_seq(self) -> int | None:
+        """The item a paused mission resumes at when AUTO is entered again (None: none paused,
+        AUTO starts from the first item)."""
+        if not self._resumable() or self._flying is None:
+            return None
+        return self._flying.seq_of(self._next_waypoint)
+
+    def _resumable(self) -> bool:
+        return (self._flying is not None and self._flying is self.mission and not self._mission_complete
+                and self._next_waypoint < len(self._flying.waypoints))
+
     def set_guided_depth(self, depth_m: float) -> None:
         """GUIDED setpoint (m, + down); switches to GUIDED. Refused beyond the depth limit."""
         depth = self._check_depth(depth_m)
@@ -259,9 +284,15 @@ class DepthAutopilot:
                 raise CommandRefusedError(exc.reason, f"item {i}: {exc}") from None
 
     def set_mission(self, mission: Mission) -> None:
-        """Replace the mission (refused, old one kept, if any item is invalid)."""
+        """Replace the mission (refused, old one kept, if any item is invalid). During AUTO the new
+        one is flown at once from its first item, so what is flown, MISSION_CURRENT and
+        MISSION_ITEM_REACHED always refer to the mission on the vehicle."""
         self.check_mission(mission)
         self.mission = mission
+        flying = self.mode is Mode.AUTO or any(isinstance(c, SetMode) and c.mode is Mode.AUTO
+                                               for c in self._pending)
+        if flying and Failsafe.DEPTH_LIMIT not in self.failsafe:  # the failsafe's ascent goes on
+            self._pending.append(SetMode(Mode.AUTO, restart=True))
 
     def clear_mission(self) -> None:
         """No mission any more; an AUTO flight holds its depth."""
@@ -306,7 +337,8 @@ class DepthAutopilot:
         if self.mode is not Mode.AUTO or self._flying is None or traj is None or traj is not self._flown:
             return
         mission = self._flying
-        while self._next_waypoint < len(mission.waypoints) and time_s >= traj.reached_s(self._next_waypoint):
+        while self._next_waypoint < len(mission.waypoints) and time_s >= traj.reached_s(
+                self._next_waypoint - self._first_waypoint):
             self.reached.append(mission.seq_of(self._next_waypoint))
             self._next_waypoint += 1
             if self._next_waypoint < len(mission.waypoints):
@@ -347,17 +379,21 @@ class DepthAutopilot:
         self._trajectory = DepthTrajectory(start, [Waypoint(depth_m=depth_m)], self.config.trajectory,
                                            start_s=time_s)
 
-    def _start_mission(self, time_s: float) -> None:
+    def _start_mission(self, time_s: float, *, resume: bool = False) -> None:
+        """Fly ``self.mission``: from its first item, or (``resume``) from the item a paused flight
+        of the same mission was flying to."""
+        first = self._next_waypoint if resume and self._resumable() else 0
         m = self.mission
         if m is None:  # cleared after AUTO was accepted
             self.mode = Mode.DEPTH_HOLD
             self._hold_here(time_s)
             self._events.append(Event(Severity.WARNING, "no mission: depth hold"))
             return
-        start = m.start_depth_m if m.start_depth_m is not None else (
-            self.estimate.depth_m if self.estimate else 0.0)
+        here = self.estimate.depth_m if self.estimate else 0.0
+        start = m.start_depth_m if m.start_depth_m is not None and first == 0 else here
         try:
-            self._trajectory = DepthTrajectory(start, m.waypoints, self.config.trajectory, start_s=time_s)
+            self._trajectory = DepthTrajectory(start, m.waypoints[first:], self.config.trajectory,
+                                               start_s=time_s)
         except TrajectoryError as exc:
             self.mode = Mode.DEPTH_HOLD
             self._hold_here(time_s)
@@ -365,10 +401,11 @@ class DepthAutopilot:
             return
         self._flying = m
         self._flown = self._trajectory
-        self._next_waypoint = 0
+        self._first_waypoint = self._next_waypoint = first
         self._mission_complete = False
-        self.mission_seq = m.seq_of(0)
-        self._events.append(Event(Severity.INFO, "mission started"))
+        self.mission_seq = m.seq_of(first)
+        self._events.append(Event(Severity.INFO, "mission started" if first == 0 else
+                                  f"mission resumed at item {self.mission_seq}"))
 
     def _apply(self, command: Command, time_s: float) -> None:
         match command:
@@ -383,12 +420,15 @@ class DepthAutopilot:
                     self.mode = Mode.DISARMED
                     self._trajectory = None
                     self._events.append(Event(Severity.INFO, "disarmed"))
-            case SetMode(mode) if self.armed:
+            case SetMode(mode, restart) if self.armed:
+                if (mode is Mode.AUTO and self.mode is Mode.AUTO and not restart
+                        and Failsafe.DEPTH_LIMIT not in self.failsafe and self._trajectory is self._flown):
+                    return  # already flying the mission: carry on (MAVSDK start_mission twice)
                 self.failsafe &= ~Failsafe.DEPTH_LIMIT
                 self.mode = mode
                 self._guided_depth_m = None
                 if mode is Mode.AUTO:
-                    self._start_mission(time_s)
+                    self._start_mission(time_s, resume=not restart)
                 elif mode is Mode.SURFACE:
                     self._go_to(time_s, 0.0)
                 else:

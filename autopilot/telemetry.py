@@ -303,7 +303,6 @@ def available_modes(mav: mavlink.MAVLink, index: int) -> Any:
     """AVAILABLE_MODES for ``index`` (1-based, into :data:`depthpilot.wire.MODES`)."""
     info = MODES[index - 1]
     properties = 0 if info.selectable else mavlink.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE
-    # mode_name is for custom modes; ground stations name standard ones themselves, but a name
-    # costs nothing and keeps the list readable in any client.
-    return mav.available_modes_encode(len(MODES), index, info.standard_mode, info.custom_mode, properties,
-                                      info.name.encode("ascii"))
+    # mode_name "should be omitted for standard modes": ground stations name those themselves.
+    name = b"" if info.standard_mode != mavlink.MAV_STANDARD_MODE_NON_STANDARD else info.name.encode("ascii")
+    return mav.available_modes_encode(len(MODES), index, info.standard_mode, info.custom_mode, properties, name)

@@ -200,7 +200,8 @@ def clear(link: MissionLink, mav: mavlink.MAVLink, target: TargetLike = DEFAULT_
 def set_current(link: MissionLink, mav: mavlink.MAVLink, seq: int, target: TargetLike = DEFAULT_TARGET,
                 timeout_s: float = 1.0, retries: int = 5, *,
                 clock: Callable[[], float] = time.monotonic) -> None:
-    """Make item ``seq`` current (MISSION_SET_CURRENT); returns once MISSION_CURRENT reports it.
+    """Make item ``seq`` current (MISSION_SET_CURRENT; 0, home, stands for the first item);
+    returns once MISSION_CURRENT reports it.
 
     A MISSION_CURRENT whose ``total`` (items excluding home) shows ``seq`` cannot exist is a
     refusal (MAV_MISSION_INVALID_SEQUENCE); other mismatches may be stale and are waited out.
@@ -215,7 +216,7 @@ def set_current(link: MissionLink, mav: mavlink.MAVLink, seq: int, target: Targe
         if msg.seq == seq:
             return
         total = getattr(msg, "total", 0)
-        if total == NO_MISSION_TOTAL or (total and not 1 <= seq <= total):
+        if total == NO_MISSION_TOTAL or (total and not 0 <= seq <= total):  # 0: the first item
             shown = "no mission" if total == NO_MISSION_TOTAL else f"{total} items after home"
             raise s.fail(f"refused: {result_name(MissionResult.INVALID_SEQUENCE)} "
                          f"(vehicle has {shown}, current {msg.seq})", int(MissionResult.INVALID_SEQUENCE))

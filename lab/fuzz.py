@@ -257,11 +257,13 @@ def is_invalid_param_set(spec: ParamSpec, msg: Any) -> bool:
 
 
 def _invalid_setting(spec: ParamSpec, value: float) -> bool:
-    """Whether the real ``value`` (rounded for integer-valued parameters) is refused for ``spec``."""
+    """Whether the real ``value`` is refused for ``spec`` (integer-valued parameters: unless whole)."""
     if not math.isfinite(value):
         return True
     if spec.kind is ParamKind.FLOAT:
         return not float32(spec.min_value) <= float32(value) <= float32(spec.max_value)
+    if value != round(value):
+        return True
     code = round(value)
     if spec.kind is ParamKind.ENUM:
         return code not in {c for c, _ in spec.choices}

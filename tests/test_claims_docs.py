@@ -12,6 +12,7 @@ The last two run the autopilot process class on in-memory links (its own dispatc
 
 from __future__ import annotations
 
+import math
 import socket
 import subprocess
 import sys
@@ -187,7 +188,8 @@ class MemoryVehicle:
         replies: list[Any] = []
         for item in items:
             replies = self.send(item.to_message(self.mav, SYSID, AUTOPILOT_COMPID))
-        assert [(m.get_type(), m.type) for m in replies] == [("MISSION_ACK", mavlink.MAV_MISSION_ACCEPTED)]
+        assert [(m.get_type(), getattr(m, "type", None)) for m in replies] == [
+            ("HOME_POSITION", None), ("MISSION_ACK", mavlink.MAV_MISSION_ACCEPTED)]  # home may have moved
 
     def guided(self, depth_m: float) -> list[Any]:
         ignore = 0x0FFF & ~mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE
@@ -219,11 +221,16 @@ def test_mission_set_current_answers_seq_and_total_after_home() -> None:
     vehicle.upload([2.0, 3.0, 4.0])  # home + 3 items
     assert _current(vehicle.send(set_current(SYSID, AUTOPILOT_COMPID, 3))) == [(3, 3)]
     assert vehicle.app.missions.current_seq == 3
-    for refused in (0, 4):  # home cannot be current; beyond the list
-        out = vehicle.send(set_current(SYSID, AUTOPILOT_COMPID, refused))
-        assert [m.get_type() for m in out] == ["STATUSTEXT", "MISSION_CURRENT"]
-        assert _current(out) == [(3, 3)]
-        assert _texts(out) == [f"mission: no item {refused} to make current"]
+    # Beyond the list: refused, the warning at most once a second (a retrying client makes no storm).
+    vehicle.app.missions._refusal_text_s = -math.inf  # the no-mission warning above was just now
+    out = vehicle.send(set_current(SYSID, AUTOPILOT_COMPID, 4))
+    assert [m.get_type() for m in out] == ["STATUSTEXT", "MISSION_CURRENT"]
+    assert _current(out) == [(3, 3)]
+    assert _texts(out) == ["mission: no item 4 to make current"]
+    out = vehicle.send(set_current(SYSID, AUTOPILOT_COMPID, 5))
+    assert [m.get_type() for m in out] == ["MISSION_CURRENT"] and _current(out) == [(3, 3)]
+    # Home, 0, stands for the first item (MAVSDK's set_current_mission_item(0) restarts the mission).
+    assert _current(vehicle.send(set_current(SYSID, AUTOPILOT_COMPID, 0))) == [(0, 3)]
 
 
 @pytest.mark.timeout(30)

@@ -124,7 +124,8 @@ def test_available_modes_one_by_one_as_qgroundcontrol_asks(vehicle: _Vehicle, in
     assert result == mavlink.MAV_RESULT_ACCEPTED
     assert (msg.number_modes, msg.mode_index, msg.standard_mode, msg.custom_mode) == (
         len(MODES), index, info.standard_mode, info.custom_mode)
-    assert msg.mode_name == info.name
+    # mode_name only for non-standard modes ("should be omitted for standard modes")
+    assert msg.mode_name == ("" if info.standard_mode else info.name)
     assert bool(msg.properties & mavlink.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE) == (not info.selectable)
 
 
@@ -333,3 +334,138 @@ def test_a_repeated_guided_setpoint_does_not_restart_its_trajectory() -> None:
     once, streamed = _guided_refs(False), _guided_refs(True)
     assert streamed == once
     assert once[-1] == 3.0 and once[100] > 2.0  # it got there; not stuck near the start
+
+
+# -- mission semantics as SDK users expect them (found re-testing issue 11 with MAVSDK) ---------------
+
+
+def _flying(waypoints: tuple[float, ...] = (2.5, 3.0, 3.5, 4.0)) -> tuple[DepthAutopilot, list[float]]:
+    """A core armed at 2 m flying a mission of short holds; returns it and a one-item clock."""
+    from autopilot.supervisor import Mission
+    from autopilot.trajectory import Waypoint
+    core = DepthAutopilot(AutopilotConfig(), Mission(waypoints=tuple(Waypoint(depth_m=d, hold_s=1.0)
+                                                                     for d in waypoints)))
+    clock = [0.01]
+    core.step(0.0, P_2M)
+    core.arm()
+    core.step(clock[0], P_2M)
+    core.set_mode(Mode.AUTO)
+    return core, clock
+
+
+def _run(core: DepthAutopilot, clock: list[float], seconds: float) -> Any:
+    step = None
+    for _ in range(round(seconds / 0.01)):
+        clock[0] += 0.01
+        step = core.step(clock[0], P_2M)
+    return step
+
+
+def test_hold_then_auto_resumes_at_the_paused_item_and_mission_start_restarts() -> None:
+    core, clock = _flying()
+    while core.mission_seq < 2:  # on the way to item 2
+        _run(core, clock, 0.01)
+    paused_at = core.mission_seq
+    core.set_mode(Mode.DEPTH_HOLD)
+    _run(core, clock, 1.0)
+    assert core.resume_seq == paused_at
+    core.set_mode(Mode.AUTO)  # MAVSDK start_mission after pause_mission / hold
+    step = _run(core, clock, 0.02)
+    assert step.mode is Mode.AUTO and core.mission_seq == paused_at
+    assert step.events == [] or all("started" not in e.text for e in step.events)
+    core.set_mode(Mode.AUTO)  # again while flying: carry on, no restart
+    _run(core, clock, 0.02)
+    assert core.mission_seq == paused_at
+    core.restart_mission()  # MAV_CMD_MISSION_START: from the first item
+    _run(core, clock, 0.02)
+    assert core.mission_seq == 1
+
+
+def test_a_new_mission_during_auto_is_flown_at_once() -> None:
+    from autopilot.supervisor import Mission
+    from autopilot.trajectory import Waypoint
+    core, clock = _flying()
+    while core.mission_seq < 2:
+        _run(core, clock, 0.01)
+    core.set_mission(Mission(waypoints=(Waypoint(depth_m=1.0),), item_seqs=(1,)))
+    step = _run(core, clock, 30.0)
+    assert step.mode is Mode.AUTO and core.mission_seq == 1 and step.reference.depth_m == 1.0
+    assert core.reached[-1:] == [1] or 1 in core.reached  # the new mission's item, not an old one
+
+
+def _upload(v: _Vehicle, depths: tuple[float, ...]) -> None:
+    items = [v.ground.mission_item_int_encode(1, 1, 0, 0, 16, 1, 1, 0, 0, 0, 0, 0, 0, 0.0, 0)]
+    items += [v.ground.mission_item_int_encode(1, 1, i, mavlink.MAV_FRAME_LOCAL_NED, 16, 0, 1, 1.0, 0, 0, 0,
+                                               0, 0, d, 0) for i, d in enumerate(depths, start=1)]
+    v.request(v.ground.mission_count_encode(1, 1, len(items), 0))
+    for item in items:
+        replies = v.request(item)
+    assert [m.type for m in replies if m.get_type() == "MISSION_ACK"] == [mavlink.MAV_MISSION_ACCEPTED]
+
+
+def test_set_current_zero_is_the_first_item_and_jumps_at_once_in_auto(vehicle: _Vehicle) -> None:
+    _upload(vehicle, (2.5, 3.0, 3.5))
+    _cmd(vehicle, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    vehicle.hil()
+    _cmd(vehicle, mavlink.MAV_CMD_MISSION_START, 0.0, 0.0)
+    vehicle.hil()
+    # MAVSDK's set_current_mission_item(2) while flying item 1: the vehicle goes there now.
+    replies = vehicle.request(vehicle.ground.mission_set_current_encode(1, 1, 2))
+    (current,) = [m for m in replies if m.get_type() == "MISSION_CURRENT"]
+    assert (current.seq, current.total, current.mission_state, current.mission_mode) == (
+        2, 3, mavlink.MISSION_STATE_ACTIVE, 1)
+    vehicle.hil()
+    assert vehicle.app.core.mission_seq == 2
+    # Item 0 (home) as PX4 users number the first waypoint: accepted, answered with 0, flies item 1.
+    replies = vehicle.request(vehicle.ground.mission_set_current_encode(1, 1, 0))
+    assert [m.seq for m in replies if m.get_type() == "MISSION_CURRENT"] == [0]
+    assert not [m for m in replies if m.get_type() == "STATUSTEXT"]
+    vehicle.hil()
+    assert vehicle.app.core.mission_seq == 1
+
+
+def test_a_refused_set_current_warns_at_most_once_a_second(vehicle: _Vehicle) -> None:
+    _upload(vehicle, (2.5,))
+    texts, currents = 0, 0
+    for _ in range(50):  # a client retrying on the unchanged answer, as fast as it can
+        replies = vehicle.request(vehicle.ground.mission_set_current_encode(1, 1, 7))
+        texts += sum(m.get_type() == "STATUSTEXT" for m in replies)
+        currents += sum(m.get_type() == "MISSION_CURRENT" for m in replies)
+    assert currents == 50 and texts == 1
+
+
+def test_commands_apply_and_state_is_sent_while_the_simulator_is_silent(vehicle: _Vehicle) -> None:
+    _cmd(vehicle, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    vehicle.hil()
+    vehicle.app._link_lost = True  # as run_once sets it after FS_LINK_TMO without a simulator message
+    vehicle.app.core.link_lost()
+    result, _ = _cmd(vehicle, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0)  # no HIL_SENSOR follows
+    assert result == mavlink.MAV_RESULT_ACCEPTED
+    assert not vehicle.app.core.armed  # applied without a simulator step
+    vehicle.app._last_idle_state = -math.inf
+    vehicle.gcs.sent.clear()
+    vehicle.app._last_idle_step = -math.inf
+    vehicle.app.run_once(0.0)
+    sent = {m.get_type(): m for f in vehicle.gcs.sent for m in vehicle.parser.parse(f)}
+    assert {"SYS_STATUS", "MISSION_CURRENT", "CURRENT_MODE"} <= set(sent)
+    health = sent["SYS_STATUS"].onboard_control_sensors_health
+    assert not health & mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE  # the failsafe shows
+    assert sent["CURRENT_MODE"].custom_mode == custom_mode(Mode.DISARMED)
+
+
+def test_a_refused_command_says_why(vehicle: _Vehicle) -> None:
+    result, out = _cmd(vehicle, mavlink.MAV_CMD_DO_SET_MODE, *set_mode_params(Mode.AUTO))  # not armed
+    assert result == mavlink.MAV_RESULT_DENIED
+    assert [m.text for m in out if m.get_type() == "STATUSTEXT"] == ["mode refused: arm first"]
+
+
+def test_home_position_is_announced_when_a_mission_moves_it(vehicle: _Vehicle) -> None:
+    home = vehicle.ground.mission_item_int_encode(1, 1, 0, mavlink.MAV_FRAME_GLOBAL_INT, 16, 1, 1, 0, 0, 0, 0,
+                                                  473977420, 85455940, 488.0, 0)
+    wp = vehicle.ground.mission_item_int_encode(1, 1, 1, mavlink.MAV_FRAME_LOCAL_NED, 16, 0, 1, 0, 0, 0, 0, 0,
+                                                0, 2.5, 0)
+    vehicle.request(vehicle.ground.mission_count_encode(1, 1, 2, 0))
+    vehicle.request(home)
+    replies = vehicle.request(wp)
+    (announced,) = [m for m in replies if m.get_type() == "HOME_POSITION"]
+    assert (announced.latitude, announced.longitude, announced.altitude) == (473977420, 85455940, 488000)

@@ -11,6 +11,7 @@ Every wait is on a condition with a timeout. docs/protocol.md, "Compatibility", 
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable, Iterator
 from typing import Any, TypeVar
@@ -27,15 +28,16 @@ mavsdk = pytest.importorskip("mavsdk", reason="MAVSDK is a test dependency: pip 
 from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.plugins.action import Action  # noqa: E402
 from mavsdk.plugins.info import Info  # noqa: E402
-from mavsdk.plugins.mission_raw import MissionItem, MissionRaw  # noqa: E402
+from mavsdk.plugins.mission_raw import MissionItem, MissionRaw, MissionRawResult  # noqa: E402
 from mavsdk.plugins.offboard import Offboard, PositionNedYaw  # noqa: E402
 from mavsdk.plugins.param import Param, ParamError, ParamResult  # noqa: E402
 from mavsdk.plugins.telemetry import FlightMode, Telemetry  # noqa: E402
 
 T = TypeVar("T")
 START_DEPTH_M = 0.3
+FIRST_DEPTH_M = 0.6
 MISSION_DEPTH_M = 1.2
-OFFBOARD_DEPTH_M = 0.7
+OFFBOARD_DEPTH_M = 1.0
 
 
 def wait_until(read: Callable[[], T], ok: Callable[[T], bool], timeout_s: float, what: str) -> T:
@@ -108,7 +110,9 @@ def test_mavsdk_flies_a_mission_end_to_end(vehicle: Any) -> None:
     items = [MissionItem(seq=0, frame=mavlink.MAV_FRAME_LOCAL_NED, command=mavlink.MAV_CMD_NAV_WAYPOINT,
                          current=1, autocontinue=1),
              MissionItem(seq=1, frame=mavlink.MAV_FRAME_LOCAL_NED, command=mavlink.MAV_CMD_NAV_WAYPOINT,
-                         current=0, autocontinue=1, param1=60.0, z=MISSION_DEPTH_M)]
+                         current=0, autocontinue=1, param1=0.0, z=FIRST_DEPTH_M),
+             MissionItem(seq=2, frame=mavlink.MAV_FRAME_LOCAL_NED, command=mavlink.MAV_CMD_NAV_WAYPOINT,
+                         current=0, autocontinue=1, param1=120.0, z=MISSION_DEPTH_M)]
     mission.upload_mission(items)
     back = mission.download_mission()
     assert [(i.seq, i.frame, i.command, i.param1, float32(i.z)) for i in back] == [
@@ -119,6 +123,29 @@ def test_mavsdk_flies_a_mission_end_to_end(vehicle: Any) -> None:
     wait_until(tel.flight_mode, lambda m: m == FlightMode.MISSION, 10, "flight mode MISSION")
     wait_until(tel.position_velocity_ned, lambda p: abs(p.position.down_m - MISSION_DEPTH_M) < 0.05, 60,
                f"depth {MISSION_DEPTH_M} m")
+
+    # Pause and resume: start_mission after pause_mission carries on at item 2 (PX4's habit), it
+    # does not restart at item 1 (which would climb to FIRST_DEPTH_M).
+    mission.pause_mission()
+    wait_until(tel.flight_mode, lambda m: m == FlightMode.HOLD, 10, "flight mode HOLD (paused)")
+    mission.start_mission()
+    wait_until(tel.flight_mode, lambda m: m == FlightMode.MISSION, 10, "flight mode MISSION (resumed)")
+    t_end = time.monotonic() + 2.0  # 8 simulated seconds: a restart would have climbed ~0.5 m
+    while time.monotonic() < t_end:
+        assert abs(tel.position_velocity_ned().position.down_m - MISSION_DEPTH_M) < 0.1, "mission restarted"
+        time.sleep(0.05)
+    # set_current_mission_item(0) restarts the mission (MAVSDK's doc): answered, not a retry storm.
+    done = threading.Event()
+    outcome: list[Any] = []
+    def answered(result: Any, _: Any) -> None:
+        outcome.append(result)
+        done.set()
+
+    mission.set_current_mission_item_async(0, answered)
+    assert done.wait(5.0), "set_current_mission_item(0) got no answer"
+    assert outcome == [MissionRawResult.SUCCESS]
+    wait_until(tel.position_velocity_ned, lambda p: abs(p.position.down_m - FIRST_DEPTH_M) < 0.1, 60,
+               f"back at item 1's depth {FIRST_DEPTH_M} m")
 
     # Hold; offboard (a streamed depth setpoint: GUIDED); return to the surface; disarm.
     action.hold()
@@ -132,7 +159,7 @@ def test_mavsdk_flies_a_mission_end_to_end(vehicle: Any) -> None:
     wait_until(tel.flight_mode, lambda m: m == FlightMode.HOLD, 10, "flight mode HOLD after offboard")
     action.return_to_launch()
     wait_until(tel.flight_mode, lambda m: m == FlightMode.RETURN_TO_LAUNCH, 10, "flight mode RETURN_TO_LAUNCH")
-    wait_until(tel.position_velocity_ned, lambda p: p.position.down_m < OFFBOARD_DEPTH_M - 0.2, 30,
+    wait_until(tel.position_velocity_ned, lambda p: p.position.down_m < OFFBOARD_DEPTH_M - 0.3, 30,
                "ascent towards the surface")
     action.disarm()
     wait_until(tel.armed, lambda armed: not armed, 10, "disarmed")

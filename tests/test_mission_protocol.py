@@ -344,12 +344,14 @@ def test_clear_and_set_current() -> None:
     mission_client.upload(net, net.gcs_mav, sample_items(), **kwargs)
     mission_client.set_current(net, net.gcs_mav, 5, **kwargs)
     assert net.server.current_seq == 5
-    for seq in (0, 6):
+    for seq in (6, 7):
         with pytest.raises(MissionClientError, match="MAV_MISSION_INVALID_SEQUENCE") as info:
             mission_client.set_current(net, net.gcs_mav, seq, **kwargs)
         assert info.value.result == MissionResult.INVALID_SEQUENCE
     assert net.server.current_seq == 5
     assert net.now_s == 0.0  # refusals are immediate, not timeouts
+    mission_client.set_current(net, net.gcs_mav, 0, **kwargs)  # home stands for the first item
+    assert net.server.current_seq == 0
     mission_client.clear(net, net.gcs_mav, VEHICLE, clock=net.clock)  # a plain (sysid, compid) target
     assert net.server.items == () and vehicle.mission is None and net.server.current_seq == 0
     assert mission_client.download(net, net.gcs_mav, **kwargs) == []

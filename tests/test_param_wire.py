@@ -244,11 +244,15 @@ def test_bytewise_set_of_integer_parameters(name: str, value: int, param_type: i
 
 
 def test_real32_set_of_an_integer_parameter_is_read_as_a_real() -> None:
-    """What MAVProxy and pymavlink send (REAL32, the plain value): rounded, and echoed in the same
-    convention (REAL32 7.0) so the sender's own comparison succeeds; lists stay INT32."""
+    """What MAVProxy and pymavlink send (REAL32, the plain value): taken if whole (7.4 is refused),
+    echoed in the same convention (REAL32 7.0) so the sender's own comparison succeeds; lists stay
+    INT32."""
     store = make_store()
-    (echo,) = handle(store, mavlink.MAVLink(None).param_set_encode(SYSID, COMPID, b"EST_GATE_RST", 7.4, REAL32))
+    (echo,) = handle(store, mavlink.MAVLink(None).param_set_encode(SYSID, COMPID, b"EST_GATE_RST", 7.0, REAL32))
     assert (echo.param_type, echo.param_value) == (REAL32, 7.0)
+    refused = handle(store, mavlink.MAVLink(None).param_set_encode(SYSID, COMPID, b"EST_GATE_RST", 7.4, REAL32))
+    assert [m.get_type() for m in refused] == ["PARAM_ERROR", "PARAM_VALUE", "STATUSTEXT"]
+    assert refused[0].error == mavlink.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE and refused[1].param_value == 7.0
     request = mavlink.MAVLink(None).param_request_list_encode(SYSID, COMPID)
     listed = {m.param_id: m for m in handle(store, request)}["EST_GATE_RST"]
     assert (listed.param_type, param_codec.decode_message(listed)) == (INT32, 7.0)

@@ -191,15 +191,17 @@ def test_set_applies_and_counts() -> None:
     assert store.overrides() == {"SMC_K": 20.0, "TLM_FAST_HZ": 10.0}
 
 
-def test_int_and_bool_rounded() -> None:
+def test_int_and_bool_take_whole_numbers_only() -> None:
     store = make_store()
-    assert store.set("EST_GATE_RST", 7.4) == 7.0
+    assert store.set("EST_GATE_RST", 7.0) == 7.0
     assert store.config.estimator.gate_reset_after == 7
     assert type(store.config.estimator.gate_reset_after) is int
-    assert store.set("PID_DRAG_FF", 0.9) == 1.0
+    assert store.set("PID_DRAG_FF", 1.0) == 1.0
     assert store.config.pid.drag_feedforward is True
-    assert store.set("CTRL_TYPE", 0.2) == 0.0
-    assert store.config.controller.value == "smc"
+    for name, value in (("EST_GATE_RST", 7.4), ("PID_DRAG_FF", 0.9), ("CTRL_TYPE", 1.6), ("CTRL_TYPE", 0.2)):
+        with pytest.raises(ParamError, match="not a whole number"):
+            store.set(name, value)  # refused, never rounded (1.6 is no controller code)
+    assert store.config.estimator.gate_reset_after == 7 and store.config.controller.value == "asmc"
 
 
 @pytest.mark.parametrize(("name", "value", "reason"), [

@@ -67,7 +67,8 @@ def test_qgroundcontrol_connect_sequence_is_answered_at_once() -> None:
                 if mode.mode_index >= mode.number_modes:
                     break
                 index += 1
-            assert names == {info.custom_mode: info.name for info in MODES}
+            # A name for each non-standard mode; QGC names the standard ones itself.
+            assert names == {info.custom_mode: "" if info.standard_mode else info.name for info in MODES}
             # QGC names the HEARTBEAT's mode from that list.
             assert names[hb.custom_mode] == mode_name(hb.custom_mode) == "DISARMED"
             # 3. Component metadata: refused at once (we publish none), so QGC moves on, no retries.
