@@ -106,7 +106,7 @@ def _common(p: argparse.ArgumentParser) -> None:
 def _vehicle_commands(sub: Any) -> None:
     from ground import commands as c
 
-    v = sub.add_parser("vehicles", help="list the vehicles on the Zenoh network")
+    v = sub.add_parser("vehicles", help="list the vehicles on the Zenoh network: mode, armed, depth")
     _common(v)
     v.set_defaults(func=c.cmd_vehicles)
     st = sub.add_parser("status", help="live table: mode, armed, depth, setpoint, thrust, mission, link")

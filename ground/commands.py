@@ -7,6 +7,7 @@ Each function takes the parsed arguments and returns an exit code; failures rais
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -24,7 +25,7 @@ from depthpilot.wire import (
     set_mode_params,
 )
 from depthpilot.zenoh_link import ZenohOptions, ground_options
-from ground.vehicle import GroundError, VehicleClient, discover
+from ground.vehicle import GroundError, VehicleClient, survey
 
 
 def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
@@ -43,12 +44,69 @@ def _vehicle(args: argparse.Namespace) -> VehicleClient:
     return VehicleClient(zenoh_options(args), args.sysid, discover_timeout_s=args.timeout, signing_key=key)
 
 
+def _signing_key(args: argparse.Namespace) -> bytes | None:
+    if not getattr(args, "signing_key", None):
+        return None
+    from depthpilot.signing import SigningKeyError, load_key
+
+    try:
+        return load_key(Path(args.signing_key))
+    except SigningKeyError as exc:
+        raise GroundError(str(exc)) from None
+
+
+VEHICLES_HEADER = ("sysid", "mode", "armed", "depth_m")
+"""Columns of ``depthpilot-ground vehicles`` (the plain output's header line)."""
+
+
+def _vehicles_row(sysid: int, state: dict[str, Any]) -> list[str]:
+    armed = state.get("armed")
+    depth = state.get("depth_m")
+    return [str(sysid), state.get("mode") or "?",
+            "?" if armed is None else "armed" if armed else "disarmed",
+            "?" if depth is None else f"{depth:.2f}"]
+
+
+def _plain_table(rows: list[list[str]]) -> str:
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    return "\n".join("  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip()
+                     for row in rows)
+
+
 def cmd_vehicles(args: argparse.Namespace) -> int:
-    found = discover(zenoh_options(args), timeout_s=args.timeout)
-    if not found:
+    """Every vehicle on the network with its mode, armed state and depth (one Zenoh session).
+
+    Vehicles are found by their liveliness tokens within ``--timeout`` seconds; then their
+    telemetry is awaited up to ``--timeout`` seconds more, and the command returns as soon as every
+    vehicle found has sent a HEARTBEAT and a LOCAL_POSITION_NED. A field not heard yet is ``?``.
+    On a terminal the list is a table; otherwise (a pipe, a file) it is plain text, a header line
+    then one line per vehicle in sysid order, columns aligned with spaces (split on whitespace)::
+
+        sysid  mode        armed     depth_m
+        1      DISARMED    disarmed  1.00
+        2      DEPTH_HOLD  armed     2.50
+
+    mode is the HEARTBEAT's mode name (or its custom_mode number if unknown), armed is ``armed``
+    or ``disarmed``, depth_m the estimated depth in metres (positive down), two decimals.
+    No vehicle found: GroundError ``no vehicle found`` (exit 1).
+    """
+    fleet = survey(zenoh_options(args), timeout_s=args.timeout, telemetry_timeout_s=args.timeout,
+                   signing_key=_signing_key(args))
+    if not fleet:
         raise GroundError("no vehicle found")
-    for sysid in found:
-        print(sysid)
+    rows = [_vehicles_row(sysid, state) for sysid, state in fleet.items()]
+    if sys.stdout.isatty():
+        from rich.console import Console
+        from rich.table import Table
+
+        table = Table(title="depthpilot vehicles")
+        for col in ("sysid", "mode", "armed", "depth (m)"):
+            table.add_column(col, justify="right")
+        for row in rows:
+            table.add_row(*row)
+        Console().print(table)
+    else:
+        print(_plain_table([list(VEHICLES_HEADER), *rows]))
     return 0
 
 

@@ -7,7 +7,7 @@ from collections.abc import Callable
 from typing import Any
 
 from depthpilot.dialect import mavlink
-from depthpilot.wire import AUTOPILOT_COMPID, GROUND_COMPID, GROUND_SYSID
+from depthpilot.wire import AUTOPILOT_COMPID, GROUND_COMPID, GROUND_SYSID, is_armed, mode_name
 from depthpilot.zenoh_link import ZenohGroundEndpoint, ZenohOptions, open_session
 
 
@@ -41,6 +41,81 @@ def discover(options: ZenohOptions, timeout_s: float = 1.0, settle_s: float = 0.
         return found
     finally:
         session.close()
+
+
+def survey(options: ZenohOptions, *, timeout_s: float = 3.0, telemetry_timeout_s: float = 3.0,
+           settle_s: float = 0.3, signing_key: bytes | None = None,
+           link: ZenohGroundEndpoint | None = None) -> dict[int, dict[str, Any]]:
+    """Every vehicle on the network with its latest mode, armed state and depth, on one session.
+
+    Vehicles are the sysids holding liveliness tokens, as for :func:`discover`: asked until
+    something answers or ``timeout_s`` passes (the session may still be connecting). Meanwhile
+    one subscription to every vehicle's ``.../mavlink/out`` collects, per sysid, the latest
+    HEARTBEAT of the autopilot component and LOCAL_POSITION_NED. It returns once every vehicle
+    found has both and ``settle_s`` has passed since the first was found, or
+    ``telemetry_timeout_s`` after that; the tokens are asked for again just before returning (a
+    fresh session may hear some tokens before others: a fleet must be seen whole), and a vehicle
+    found then is waited for too.
+
+    Returns ``{sysid: {"mode": str | None, "armed": bool | None, "depth_m": float | None}}`` in
+    sysid order, None where that vehicle sent nothing yet; ``{}`` when no vehicle was found.
+    ``link``: an endpoint (subscribed to all vehicles) to use instead of opening a session; it is
+    left open.
+    """
+    session = open_session(options) if link is None else None
+    try:
+        ep = link if link is not None else ZenohGroundEndpoint(
+            options, sysid=None, src_sysid=GROUND_SYSID, src_compid=GROUND_COMPID, session=session,
+            signing_key=signing_key)
+    except BaseException:
+        if session is not None:
+            session.close()
+        raise
+    seen: dict[int, dict[str, Any]] = {}
+
+    def absorb(wait_s: float) -> None:
+        for msg in ep.recv(wait_s):
+            if msg.get_srcComponent() != AUTOPILOT_COMPID:
+                continue
+            mtype = msg.get_type()
+            if mtype == "HEARTBEAT":
+                state = seen.setdefault(msg.get_srcSystem(), {})
+                state["mode"] = mode_name(msg.custom_mode)
+                state["armed"] = is_armed(msg.base_mode)
+            elif mtype == "LOCAL_POSITION_NED":
+                seen.setdefault(msg.get_srcSystem(), {})["depth_m"] = float(msg.z)
+
+    def complete(sysid: int) -> bool:
+        state = seen.get(sysid, {})
+        return "mode" in state and "depth_m" in state
+
+    try:
+        deadline = time.monotonic() + timeout_s
+        found = set(ep.vehicles(min(0.5, timeout_s)))
+        while not found and time.monotonic() < deadline:
+            # A query of a session still connecting comes back empty at once: wait a little
+            # (taking any telemetry) before asking again.
+            absorb(min(0.05, max(0.0, deadline - time.monotonic())))
+            found = set(ep.vehicles(min(0.5, max(0.05, deadline - time.monotonic()))))
+        if not found:
+            return {}
+        now = time.monotonic()
+        settled, end = now + settle_s, now + telemetry_timeout_s
+        while True:
+            now = time.monotonic()
+            if now >= end or (now >= settled and all(complete(sysid) for sysid in found)):
+                more = set(ep.vehicles(min(0.5, max(0.05, end - now)))) - found
+                found |= more
+                if not more or time.monotonic() >= end:
+                    break
+            absorb(min(0.1, max(0.0, end - now)))
+        return {sysid: {key: seen.get(sysid, {}).get(key) for key in ("mode", "armed", "depth_m")}
+                for sysid in sorted(found)}
+    finally:
+        if link is None:
+            ep.close()
+        if session is not None:
+            session.close()
 
 
 class VehicleClient:

@@ -94,9 +94,9 @@ def test_router_with_a_config_file_listens_on_the_files_endpoint(router: Router,
             found = discover(options, timeout_s=1.0, settle_s=0.0)
         assert found == [SYSID]
         proc = subprocess.run([sys.executable, "-m", "ground", "vehicles", "--connect", router.endpoint,
-                               "--timeout", "10"], capture_output=True, text=True, timeout=60, check=False)
+                               "--timeout", "3"], capture_output=True, text=True, timeout=60, check=False)
         assert proc.returncode == 0, proc.stderr
-        assert proc.stdout.split() == [str(SYSID)]
+        assert [row.split()[0] for row in proc.stdout.splitlines()[1:]] == [str(SYSID)]
     assert router.proc.poll() is None  # the router outlives its clients
 
 

@@ -50,7 +50,7 @@ def _wait_for_vehicle(port: int, sysid: int = 1, timeout_s: float = 30.0) -> Non
 def test_discovery_arm_ack_and_refusal(live_stack: tuple[Stack, int]) -> None:
     _stack, port = live_stack
     found = ground(port, "vehicles")
-    assert found.returncode == 0 and found.stdout.split() == ["1"]
+    assert found.returncode == 0 and [row.split()[0] for row in found.stdout.splitlines()[1:]] == ["1"]
     # AUTO without a mission is refused with MAV_RESULT_DENIED and changes nothing.
     vehicle = VehicleClient(ground_options(connect=[f"tcp/127.0.0.1:{port}"]), None)
     try:
@@ -223,7 +223,7 @@ def test_fleet_on_a_router_and_sysid_selection(tmp_path: Path) -> None:
         while discover(options, timeout_s=1.0) != [1, 2] and time.monotonic() < deadline:
             pass  # both autopilots still starting
         found = ground(router_port, "vehicles", "--timeout", "10")
-        assert found.returncode == 0 and found.stdout.split() == ["1", "2"]
+        assert found.returncode == 0 and [row.split()[0] for row in found.stdout.splitlines()[1:]] == ["1", "2"]
         ambiguous = ground(router_port, "arm")
         assert ambiguous.returncode == 1 and "--sysid" in ambiguous.stderr
         picked = ground(router_port, "status", "--once", "--sysid", "2")

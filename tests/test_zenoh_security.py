@@ -366,7 +366,8 @@ def test_tls_mutual_authentication(tls_fleet: Fleet, tmp_path: Path) -> None:
         good = start(f.client("operator"), "vehicles")
         failing = {what: start(conf, "vehicles", "--timeout", "1") for what, conf in bad.items()}
         found = done(good)
-        assert found.returncode == 0 and found.stdout.split() == ["1"], found.stderr
+        listed = [row.split()[0] for row in found.stdout.splitlines()[1:]]  # header, then one row each
+        assert found.returncode == 0 and listed == ["1"], found.stderr
         for what, proc in failing.items():
             result = done(proc)
             assert result.returncode == 1, f"{what}: {result.stdout} {result.stderr}"
@@ -394,7 +395,8 @@ def test_usrpwd_authentication(pw_fleet: Fleet, tmp_path: Path) -> None:
                    "unknown user": start(f.client("mallory", "x"), "vehicles", "--timeout", "1"),
                    "no credentials": start(anonymous, "vehicles", "--timeout", "1")}
         found = done(good)
-        assert found.returncode == 0 and found.stdout.split() == ["1"], found.stderr
+        listed = [row.split()[0] for row in found.stdout.splitlines()[1:]]  # header, then one row each
+        assert found.returncode == 0 and listed == ["1"], found.stderr
         for what, proc in failing.items():
             result = done(proc)
             assert result.returncode == 1 and "Unable to connect" in result.stderr, f"{what}: {result.stderr}"
