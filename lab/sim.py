@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import fcntl
+import math
 import os
 import signal
 import socket
@@ -80,8 +81,10 @@ class SimOptions:
             raise SimError(f"--vehicles must be 1 .. {MAX_VEHICLES}, not {self.vehicles}")
         if self.preset not in PRESETS:
             raise SimError(f"--preset must be one of {', '.join(PRESETS)}, not {self.preset!r}")
-        if not self.speed >= 0:
-            raise SimError(f"--speed must be >= 0, not {self.speed}")
+        if not 0 <= self.speed < math.inf:
+            raise SimError(f"--speed must be a finite number >= 0, not {self.speed}")
+        if not 0 < self.up_timeout_s < math.inf:
+            raise SimError(f"--up-timeout must be > 0 s, not {self.up_timeout_s}")
         for port, what in ((self.zenoh_port, "--zenoh-port"), (self.sim_port, "--sim-port")):
             if not 1 <= port <= 0xFFFF:
                 raise SimError(f"{what} must be a port number, not {port}")
@@ -105,8 +108,12 @@ def gcs_url(template: str, sysid: int) -> str:
     """Vehicle ``sysid``'s GCS endpoint from vehicle 1's ``udpout:HOST:PORT``."""
     scheme, _, rest = template.partition(":")
     host, _, port_text = rest.rpartition(":")
-    if scheme not in ("udpout", "udp") or not host or not port_text.isdigit():
+    if scheme not in ("udpout", "udp") or not host or "/" in host or not port_text.isdigit():
         raise SimError(f"--gcs must be udpout:HOST:PORT, not {template!r}")
+    try:  # now, once: an autopilot would otherwise look the name up on every send, and stall
+        socket.getaddrinfo(host, None, socket.AF_INET, socket.SOCK_DGRAM)
+    except OSError:
+        raise SimError(f"--gcs {template}: cannot resolve host {host!r}") from None
     port = int(port_text) + INSTANCE_OFFSET * (sysid - 1)
     if not 1 <= port <= 0xFFFF:
         raise SimError(f"--gcs {template}: vehicle {sysid} would get port {port}")
@@ -206,7 +213,10 @@ class Fleet:
 
     def _spawn(self, child: Child) -> None:
         self.log_dir.mkdir(parents=True, exist_ok=True)
-        with child.log_path.open("wb") as log:
+        with child.log_path.open("ab") as log:  # appended: a crashed child's log survives a restart
+            log.write(f"=== {time.strftime('%Y-%m-%d %H:%M:%S')} sim starts {child.name}: "
+                      f"{' '.join(child.argv[1:])}\n".encode())
+            log.flush()
             env = dict(os.environ, PYTHONUNBUFFERED="1")
             child.proc = subprocess.Popen(child.argv, stdin=subprocess.DEVNULL, stdout=log,
                                           stderr=subprocess.STDOUT, env=env, start_new_session=True,
@@ -239,7 +249,10 @@ class Fleet:
 
     def start(self) -> None:
         """Check, start everything, wait until every vehicle answers on Zenoh, print the lines."""
-        self._take_lock()
+        try:
+            self._take_lock()
+        except OSError as exc:  # the run directory is a file, read-only, ...
+            raise SimError(f"run directory {self.run_dir}: {exc.strerror or exc}") from None
         try:
             self._check_ports()
             o = self.options
@@ -256,6 +269,9 @@ class Fleet:
                 self._spawn(sitl)
                 self.sitls.append(sitl)
             self._wait_for_vehicles()
+        except OSError as exc:
+            self.stop()
+            raise SimError(f"{exc.filename or self.run_dir}: {exc.strerror or exc}") from None
         except BaseException:
             self.stop()
             raise
@@ -357,12 +373,13 @@ def run_sim(options: SimOptions, *, stop: threading.Event | None = None) -> int:
     started = False
     previous: dict[signal.Signals, Any] = {}
     if threading.current_thread() is threading.main_thread():
-        for signum in (signal.SIGINT, signal.SIGTERM):
+        for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # HUP: the terminal closed
             previous[signum] = signal.signal(signum, lambda *_: stop.set())
     try:
         try:
             fleet.start()
         except StartInterruptedError:
+            fleet.warn("interrupted while starting: stopped what had started")
             return 130
         started = True
         while not stop.wait(0.2):

@@ -147,12 +147,25 @@ def test_sim_three_vehicles_found_flown_logged_and_stopped(tmp_path: Path) -> No
 def test_sim_options_are_checked_before_anything_starts(tmp_path: Path) -> None:
     for kwargs, message in (({"vehicles": 0}, "--vehicles"), ({"speed": -1.0}, "--speed"),
                             ({"gcs": "tcp:1.2.3.4:5"}, "--gcs"), ({"preset": "nope"}, "--preset"),
+                            ({"gcs": "udpout://127.0.0.1:5"}, "--gcs"),  # MAVSDK's URL form
+                            ({"gcs": "udpout:nonexistent.invalid:5"}, "cannot resolve"),
+                            ({"speed": float("inf")}, "--speed"), ({"up_timeout_s": 0.0}, "--up-timeout"),
                             ({"sim_port": 65530, "vehicles": 3}, "--sim-port")):
         with pytest.raises(SimError, match=message):
             SimOptions(run_dir=tmp_path, **kwargs)  # type: ignore[arg-type]
     assert not list(tmp_path.iterdir())  # nothing created
     assert [gcs_url("udpout:127.0.0.1:14550", i) for i in (1, 2, 3)] == [
         "udpout:127.0.0.1:14550", "udpout:127.0.0.1:14560", "udpout:127.0.0.1:14570"]  # ArduPilot's offsets
+
+
+def test_a_run_directory_that_is_a_file_fails_in_one_line(tmp_path: Path) -> None:
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    done = subprocess.run([sys.executable, "-m", "ground", "sim", "--run-dir", str(afile), "--sim-port",
+                           str(free_udp_port()), "--zenoh-port", str(free_tcp_port())],
+                          capture_output=True, text=True, timeout=60, check=False)
+    assert done.returncode == 1 and done.stderr.count("\n") == 1, done.stderr
+    assert done.stderr.startswith(f"depthpilot-ground sim: run directory {afile}: File exists")
 
 
 def test_a_port_in_use_fails_in_one_line(tmp_path: Path) -> None:
