@@ -7,14 +7,14 @@ PORT + 10 (i - 1), where QGroundControl, MAVProxy or MAVSDK connect as to ArduSu
 listens for Zenoh itself; with more (or ``--router``) a Zenoh router listens and every autopilot
 connects to it, so every ground command works unchanged against any of them (``--sysid``).
 
-Each child writes to its own log (``RUN_DIR/logs/<name>.log``, paths printed). A child that dies is
-reported at once with the tail of its log and the others keep running (no automatic restart: a
-vehicle that crashes should be looked at, not hidden; restart the command). Ctrl-C or SIGTERM stops
-the simulators, then the autopilots, then the router, and removes the run directory's lock. Every
-child is started in its own session (a terminal's Ctrl-C reaches only this process, which stops
-them in order) and with a parent-death signal (if this process is killed outright, they get
-SIGTERM from the kernel). A second ``sim`` on the same run directory, or on ports in use, fails
-with one line saying what is in use.
+Each child appends to its own log (``RUN_DIR/logs/<name>.log``, paths printed, each start marked).
+A child that dies is reported at once with the tail of its log and the others keep running (no
+automatic restart: a vehicle that crashes should be looked at, not hidden; restart the command).
+Ctrl-C, SIGTERM or SIGHUP stops the simulators, then the autopilots, then the router, and removes
+the run directory's lock. Every child is started in its own session (a terminal's Ctrl-C reaches
+only this process, which stops them in order) and with a parent-death signal (if this process is
+killed outright, they get SIGTERM from the kernel). A second ``sim`` on the same run directory, or
+on ports in use, fails with one line saying what is in use.
 """
 
 from __future__ import annotations
