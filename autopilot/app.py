@@ -117,6 +117,9 @@ class AutopilotOptions:
     """Where the accepted mission persists, restored at start-up (None: not persisted)."""
     signing_key: bytes | None = None
     """MAVLink 2 signing key of the ground links: only correctly signed requests are accepted."""
+    auto_on_upload: bool = False
+    """Enter AUTO when the first mission upload is accepted (``--mission uploaded``: a lockstep
+    replay uploads its mission before the simulator's first sample, so it is flown from t = 0)."""
 
 
 class AutopilotApp:
@@ -135,6 +138,7 @@ class AutopilotApp:
         config = self.config = self.params.config  # saved parameters apply from the start
         self._param_changes = self.params.change_count
         self.core: DepthAutopilot = boot(config, options.mission, arm=options.arm, mode=options.mode)
+        self._auto_on_upload = options.auto_on_upload
         # Persisted state first, so a refused start has opened no socket.
         self._boot_events: list[Event] = []
         """Start-up warnings about the saved mission, repeated until a mission is accepted."""
@@ -505,6 +509,10 @@ class AutopilotApp:
             self.core.clear_mission()
         else:
             self.core.set_mission(mission)
+            if self._auto_on_upload:
+                self._auto_on_upload = False
+                with contextlib.suppress(CommandRefusedError):  # not armed: stays in its mode
+                    self.core.set_mode(Mode.AUTO)
         self._boot_events = []
         # Home may have moved (item 0): tell every ground station, as MAVSDK asks only at connect.
         self.publish(home_position(self.mav, items, self._last_time_usec or 0))

@@ -56,7 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="; ".join(f"{e.name}: {e.summary}" for e in ESTIMATORS))
     p.add_argument("--arm", action="store_true", help="arm at the first depth estimate")
     p.add_argument("--mode", choices=sorted(MODES), help="mode to enter once armed")
-    p.add_argument("--mission", help="mission to load: 'paper' (the paper's trajectory)")
+    p.add_argument("--mission", help="mission to load: 'paper' (the paper's trajectory), or 'uploaded': with "
+                                     "--mode auto, fly the mission a ground station uploads before the "
+                                     "simulator's first sample (lockstep replays)")
     p.add_argument("--telemetry-hz", type=float,
                    help="rate of the fast telemetry streams (default 50 Hz; parameter TLM_FAST_HZ)")
     p.add_argument("--mission-duration", type=float, default=60.0,
@@ -93,11 +95,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format=f"{PROG}: %(message)s")
     mission = None
-    if args.mission is not None:
+    if args.mission is not None and args.mission != "uploaded":
         if args.mission != "paper":
-            return fail(PROG, f"unknown mission {args.mission!r}: only 'paper' is built in", 2)
+            return fail(PROG, f"unknown mission {args.mission!r}: 'paper' or 'uploaded'", 2)
         mission = Mission.paper(args.mission_duration)
     mode = MODES[args.mode] if args.mode else None
+    auto_on_upload = mode is Mode.AUTO and args.mission == "uploaded"
+    if auto_on_upload:
+        mode = None  # AUTO once the mission is uploaded
     if mode is Mode.AUTO and mission is None:
         return fail(PROG, "--mode auto needs --mission", 2)
     try:
@@ -105,6 +110,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         zenoh_opts = None if args.no_zenoh else vehicle_options(args.listen, args.connect, args.zenoh_config)
         options = AutopilotOptions(sim_url=args.sim, gcs_url=args.gcs, sysid=args.sysid,
                                    arm=args.arm, mode=mode, mission=mission, zenoh=zenoh_opts,
+                                   auto_on_upload=auto_on_upload,
                                    params_file=params_path(args.params_file, args.sysid),
                                    mission_file=mission_path(args.params_file, args.sysid),
                                    telemetry=TelemetryRates(fast_hz=args.telemetry_hz)

@@ -2,7 +2,7 @@
 
 Two estimators share one interface (:class:`DepthEstimator`):
 
-* :class:`KalmanDepthEstimator` (filterpy): constant-acceleration model driven by white jerk,
+* :class:`KalmanDepthEstimator`: constant-acceleration model driven by white jerk,
   state ``x = [z, z', z'']`` (m, m/s, m/s^2, + down), measurement ``z`` from pressure. The ASMC
   needs z'' (Assumption 4); a Kalman filter gives it without the noise amplification of a double
   finite difference. Noise matrices (docs/estimator.md):
@@ -36,7 +36,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from filterpy.common import Q_continuous_white_noise
@@ -152,17 +152,175 @@ def _inverse_1x1(matrix: np.ndarray) -> np.ndarray:
     return np.array([[1.0 / matrix[0, 0]]])
 
 
-class KalmanDepthEstimator:
-    """filterpy Kalman filter on ``[z, z', z'']`` with innovation gating."""
+def _symmetric(p00: float, p01: float, p02: float, p11: float, p12: float, p22: float) -> np.ndarray:
+    return np.array([[p00, p01, p02], [p01, p11, p12], [p02, p12, p22]])
 
-    def __init__(self, params: EstimatorParams) -> None:
+
+class ScalarKalmanFilter:
+    """filterpy's ``KalmanFilter(dim_x=3, dim_z=1)`` with ``H = [1, 0, 0]``, in plain floats.
+
+    The subset :class:`KalmanDepthEstimator` uses: ``x``, ``P``, ``F``, ``Q``, ``R``, ``K`` (numpy
+    arrays in and out, filterpy's shapes and defaults), :meth:`predict` and :meth:`update`, with
+    filterpy's equations written out per element:
+
+        predict:  x = F x,  P = F P F' + Q
+        update:   y = z - x0,  S = P00 + R,  K = P[:, 0] S^-1,  x = x + K y,
+                  P = (I - K H) P (I - K H)' + K R K'          (Joseph form)
+
+    P and Q are covariances and kept symmetric (their upper triangle is used). When F has the
+    constant-acceleration form [[1, a, b], [0, 1, c], [0, 0, 1]] (:func:`transition_matrix`) its
+    zeros and ones are not multiplied out; any other F takes the dense 3x3 path.
+    """
+
+    def __init__(self) -> None:
+        self._x = (0.0, 0.0, 0.0)
+        self._p = (1.0, 0.0, 0.0, 1.0, 0.0, 1.0)  # upper triangle: P00 P01 P02 P11 P12 P22
+        self._q = (1.0, 0.0, 0.0, 1.0, 0.0, 1.0)
+        self._f = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # row-major
+        self._ca: tuple[float, float, float] | None = (0.0, 0.0, 0.0)
+        self._r = 1.0
+        self._k = (0.0, 0.0, 0.0)
+
+    @staticmethod
+    def _upper(value: np.ndarray) -> tuple[float, float, float, float, float, float]:
+        m = np.asarray(value, dtype=np.float64).reshape(3, 3)
+        return (float(m[0, 0]), float(m[0, 1]), float(m[0, 2]), float(m[1, 1]), float(m[1, 2]),
+                float(m[2, 2]))
+
+    @property
+    def x(self) -> np.ndarray:
+        """State [z, z', z''] (shape (3,))."""
+        return np.array(self._x)
+
+    @x.setter
+    def x(self, value: np.ndarray) -> None:
+        v = np.asarray(value, dtype=np.float64).reshape(3)
+        self._x = (float(v[0]), float(v[1]), float(v[2]))
+
+    @property
+    def P(self) -> np.ndarray:  # noqa: N802 (filterpy's name)
+        """State covariance (3x3)."""
+        return _symmetric(*self._p)
+
+    @P.setter
+    def P(self, value: np.ndarray) -> None:  # noqa: N802
+        self._p = self._upper(value)
+
+    @property
+    def Q(self) -> np.ndarray:  # noqa: N802
+        """Process noise covariance (3x3)."""
+        return _symmetric(*self._q)
+
+    @Q.setter
+    def Q(self, value: np.ndarray) -> None:  # noqa: N802
+        self._q = self._upper(value)
+
+    @property
+    def F(self) -> np.ndarray:  # noqa: N802
+        """State transition matrix (3x3)."""
+        return np.array(self._f).reshape(3, 3)
+
+    @F.setter
+    def F(self, value: np.ndarray) -> None:  # noqa: N802
+        f = np.asarray(value, dtype=np.float64).reshape(9).tolist()
+        self._f = (f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7], f[8])
+        ca = f[0] == f[4] == f[8] == 1.0 and f[3] == f[6] == f[7] == 0.0
+        self._ca = (f[1], f[2], f[5]) if ca else None
+
+    @property
+    def R(self) -> np.ndarray:  # noqa: N802
+        """Measurement noise variance (1x1)."""
+        return np.array([[self._r]])
+
+    @R.setter
+    def R(self, value: np.ndarray | float) -> None:  # noqa: N802
+        self._r = float(np.asarray(value, dtype=np.float64).reshape(1)[0])
+
+    @property
+    def H(self) -> np.ndarray:  # noqa: N802
+        """Measurement matrix (1x3), fixed: the filter measures z."""
+        return np.array([[1.0, 0.0, 0.0]])
+
+    @property
+    def K(self) -> np.ndarray:  # noqa: N802
+        """Kalman gain of the last update (3x1)."""
+        return np.array(self._k).reshape(3, 1)
+
+    def predict(self) -> None:
+        """x = F x, P = F P F' + Q."""
+        x0, x1, x2 = self._x
+        p00, p01, p02, p11, p12, p22 = self._p
+        q00, q01, q02, q11, q12, q22 = self._q
+        if self._ca is not None:
+            a, b, c = self._ca  # F = [[1, a, b], [0, 1, c], [0, 0, 1]]
+            self._x = (x0 + a * x1 + b * x2, x1 + c * x2, x2)
+            n00 = p00 + a * p01 + b * p02  # N = F P, the rows needed for the upper triangle
+            n01 = p01 + a * p11 + b * p12
+            n02 = p02 + a * p12 + b * p22
+            n11 = p11 + c * p12
+            n12 = p12 + c * p22
+            self._p = (n00 + a * n01 + b * n02 + q00, n01 + c * n02 + q01, n02 + q02,
+                       n11 + c * n12 + q11, n12 + q12, p22 + q22)
+            return
+        f00, f01, f02, f10, f11, f12, f20, f21, f22 = self._f
+        self._x = (f00 * x0 + f01 * x1 + f02 * x2, f10 * x0 + f11 * x1 + f12 * x2,
+                   f20 * x0 + f21 * x1 + f22 * x2)
+        n00, n01, n02 = (f00 * p00 + f01 * p01 + f02 * p02, f00 * p01 + f01 * p11 + f02 * p12,
+                         f00 * p02 + f01 * p12 + f02 * p22)
+        n10, n11, n12 = (f10 * p00 + f11 * p01 + f12 * p02, f10 * p01 + f11 * p11 + f12 * p12,
+                         f10 * p02 + f11 * p12 + f12 * p22)
+        n20, n21, n22 = (f20 * p00 + f21 * p01 + f22 * p02, f20 * p01 + f21 * p11 + f22 * p12,
+                         f20 * p02 + f21 * p12 + f22 * p22)
+        self._p = (n00 * f00 + n01 * f01 + n02 * f02 + q00, n00 * f10 + n01 * f11 + n02 * f12 + q01,
+                   n00 * f20 + n01 * f21 + n02 * f22 + q02, n10 * f10 + n11 * f11 + n12 * f12 + q11,
+                   n10 * f20 + n11 * f21 + n12 * f22 + q12, n20 * f20 + n21 * f21 + n22 * f22 + q22)
+
+    def update(self, z: float) -> None:
+        """Fuse the measured depth ``z`` (m): gain, state, Joseph-form covariance."""
+        x0, x1, x2 = self._x
+        p00, p01, p02, p11, p12, p22 = self._p
+        r = self._r
+        y = z - x0
+        si = 1.0 / (p00 + r)
+        k0, k1, k2 = p00 * si, p01 * si, p02 * si
+        self._k = (k0, k1, k2)
+        self._x = (x0 + k0 * y, x1 + k1 * y, x2 + k2 * y)
+        g = 1.0 - k0  # I - K H = [[g, 0, 0], [-k1, 1, 0], [-k2, 0, 1]]
+        m00, m01, m02 = g * p00, g * p01, g * p02  # M = (I - K H) P
+        m10, m11, m12 = p01 - k1 * p00, p11 - k1 * p01, p12 - k1 * p02
+        m20, m22 = p02 - k2 * p00, p22 - k2 * p02
+        self._p = (m00 * g + k0 * r * k0, m01 - k1 * m00 + k0 * r * k1, m02 - k2 * m00 + k0 * r * k2,
+                   m11 - k1 * m10 + k1 * r * k1, m12 - k2 * m10 + k1 * r * k2,
+                   m22 - k2 * m20 + k2 * r * k2)
+
+
+class KalmanDepthEstimator:
+    """Kalman filter on ``[z, z', z'']`` with innovation gating.
+
+    ``backend="scalar"`` (default) runs :class:`ScalarKalmanFilter`, pure-Python floats: about
+    3 us a step instead of filterpy's ~20 us of numpy small-matrix overhead, and reproducible bit
+    for bit on any machine (IEEE 754 arithmetic in a fixed order). ``backend="filterpy"`` runs
+    filterpy's ``KalmanFilter``, the same equations through numpy's ``dot``, i.e. OpenBLAS kernels
+    chosen per CPU at run time (FMA or not): results can differ in the last bits between
+    machines. The two agree to a few 1e-14 relative (tests/test_estimator.py).
+    """
+
+    def __init__(self, params: EstimatorParams, *, backend: str = "scalar") -> None:
+        require(backend in ("scalar", "filterpy"), f"unknown Kalman backend {backend!r}")
         self.params = params
-        self.kf = KalmanFilter(dim_x=3, dim_z=1)
-        self.kf.H = np.array([[1.0, 0.0, 0.0]])
+        self.backend = backend
+        self.kf: Any
+        """The filter: :class:`ScalarKalmanFilter`, or filterpy's ``KalmanFilter``."""
+        self._scalar: ScalarKalmanFilter | None = None
+        if backend == "scalar":
+            self.kf = self._scalar = ScalarKalmanFilter()
+        else:
+            self.kf = KalmanFilter(dim_x=3, dim_z=1)
+            self.kf.H = np.array([[1.0, 0.0, 0.0]])
+            # filterpy lets the inverse be replaced; S is 1x1 here, and numpy.linalg.inv's
+            # general path is a third of the filter's cost in lockstep.
+            self.kf.inv = _inverse_1x1
         self.kf.R = np.array([[params.measurement_noise_m**2]])
-        # filterpy lets the inverse be replaced; S is 1x1 here, and numpy.linalg.inv's general
-        # path is a third of the filter's cost in lockstep.
-        self.kf.inv = _inverse_1x1
         self._dt_s = -1.0
         self._initialized = False
         self.rejected_count = 0
@@ -203,7 +361,7 @@ class KalmanDepthEstimator:
     @property
     def covariance(self) -> np.ndarray:
         """Posterior covariance P (3x3)."""
-        return self.kf.P
+        return np.asarray(self.kf.P)
 
     def update(self, dt_s: float, pressure_pa: float | None) -> StateEstimate:
         """Predict over ``dt_s`` (s), then fuse ``pressure_pa`` (Pa) unless None or gated out."""
@@ -213,13 +371,18 @@ class KalmanDepthEstimator:
             self._initialize(self.params.depth_from_pressure_m(pressure_pa))
         else:
             if dt_s > 0.0:
-                self._set_dt(dt_s)
+                if abs(dt_s - self._dt_s) > 1e-9:
+                    self._set_dt(dt_s)
                 self.kf.predict()
             if pressure_pa is not None:
                 depth_m = self.params.depth_from_pressure_m(pressure_pa)
-                x, p = self.kf.x, self.kf.P
-                innovation_var = p[0, 0] + self.kf.R[0, 0]
-                innovation = depth_m - x[0]
+                fast = self._scalar
+                if fast is not None:
+                    innovation_var = fast._p[0] + fast._r
+                    innovation = depth_m - fast._x[0]
+                else:
+                    innovation_var = self.kf.P[0, 0] + self.kf.R[0, 0]
+                    innovation = depth_m - self.kf.x[0]
                 self.last_nis = innovation * innovation / innovation_var
                 gate = self.params.gate_sigma
                 if gate > 0.0 and self.last_nis > gate * gate:
@@ -227,10 +390,18 @@ class KalmanDepthEstimator:
                     self._consecutive_rejects += 1
                     if self._consecutive_rejects >= self.params.gate_reset_after:
                         self._initialize(depth_m)
+                elif fast is not None:
+                    self._consecutive_rejects = 0
+                    fast.update(depth_m)
                 else:
                     self._consecutive_rejects = 0
                     self._z[0] = depth_m
                     self.kf.update(self._z)
+        if self._scalar is not None:
+            x0, x1, x2 = self._scalar._x
+            p00, _, _, p11, _, p22 = self._scalar._p
+            self._estimate = StateEstimate(x0, x1, x2, 0.0, p00, p11, p22)
+            return self._estimate
         x = self.kf.x
         p = self.kf.P
         self._estimate = StateEstimate(float(x[0]), float(x[1]), float(x[2]), 0.0, float(p[0, 0]),
@@ -326,53 +497,54 @@ class ExtendedStateObserver:
         """The thrust (N) commanded for the coming period (held until the next update)."""
         self.thrust_n = thrust_n
 
-    def _accel_m_s2(self) -> float:
-        m = self.model
-        return (self.thrust_n - m.drag_kg_m * self.rate_m_s * abs(self.rate_m_s)) / m.mass_kg \
-            + self.disturbance_m_s2
-
     def update(self, dt_s: float, pressure_pa: float | None) -> StateEstimate:
         """Predict over ``dt_s`` (s) under the held thrust, then correct if a sample arrived."""
         measured: float | None = None
-        if self._kalman is not None:
-            if self._kalman.initialized or pressure_pa is not None:
-                kf = self._kalman.update(dt_s, pressure_pa)
-                self.rejected_count = self._kalman.rejected_count
+        kalman = self._kalman
+        if kalman is not None:
+            if kalman.initialized or pressure_pa is not None:
+                kf = kalman.update(dt_s, pressure_pa)
+                self.rejected_count = kalman.rejected_count
                 if pressure_pa is not None:
                     measured = kf.depth_m
         elif pressure_pa is not None:
-            measured = self.params.depth_from_pressure_m(pressure_pa)
-        if measured is not None and self._initialized and self._kalman is None:
-            gate_m = self.params.gate_sigma * self.params.measurement_noise_m
-            if gate_m > 0.0 and abs(measured - self.depth_m - dt_s * self.rate_m_s) > gate_m:
-                self.rejected_count += 1
-                self._consecutive_rejects += 1
-                if self._consecutive_rejects >= self.params.gate_reset_after:
-                    self._initialized = False  # a real step: start afresh on it
+            params = self.params
+            measured = params.depth_from_pressure_m(pressure_pa)
+            if self._initialized:
+                gate_m = params.gate_sigma * params.measurement_noise_m
+                if gate_m > 0.0 and abs(measured - self.depth_m - dt_s * self.rate_m_s) > gate_m:
+                    self.rejected_count += 1
+                    self._consecutive_rejects += 1
+                    if self._consecutive_rejects >= params.gate_reset_after:
+                        self._initialized = False  # a real step: start afresh on it
+                    else:
+                        measured = None
                 else:
-                    measured = None
-            else:
-                self._consecutive_rejects = 0
+                    self._consecutive_rejects = 0
+        m = self.model
         if not self._initialized:
             if measured is None:
                 return self._estimate
             self._initialized = True
             self._consecutive_rejects = 0
-            self.depth_m, self.rate_m_s, self.disturbance_m_s2 = measured, 0.0, 0.0
+            depth, rate, disturbance = measured, 0.0, 0.0
             self._since_s = 0.0
         else:
-            self._since_s += dt_s
-            if dt_s > 0.0:
-                acc = self._accel_m_s2()
-                self.depth_m += dt_s * self.rate_m_s + 0.5 * dt_s * dt_s * acc
-                self.rate_m_s += dt_s * acc
-            if measured is not None and self._since_s > 0.0:
+            depth, rate, disturbance = self.depth_m, self.rate_m_s, self.disturbance_m_s2  # locals: a hot path
+            since = self._since_s + dt_s
+            if dt_s > 0.0:  # the model's acceleration (u - c^ w^|w^|)/m^ + d^ under the held thrust
+                acc = (self.thrust_n - m.drag_kg_m * rate * abs(rate)) / m.mass_kg + disturbance
+                depth += dt_s * rate + 0.5 * dt_s * dt_s * acc
+                rate += dt_s * acc
+            if measured is not None and since > 0.0:
                 l1, l2, l3 = self._gains
-                h, innovation = self._since_s, measured - self.depth_m
-                self.depth_m += l1 * h * innovation  # (E1)
-                self.rate_m_s += l2 * h * innovation  # (E2)
-                self.disturbance_m_s2 += l3 * h * innovation  # (E3)
-                self._since_s = 0.0
-        self._estimate = StateEstimate(self.depth_m, self.rate_m_s, self._accel_m_s2(),
-                                       self.disturbance_m_s2)
+                innovation = measured - depth
+                depth += l1 * since * innovation  # (E1)
+                rate += l2 * since * innovation  # (E2)
+                disturbance += l3 * since * innovation  # (E3)
+                since = 0.0
+            self._since_s = since
+        self.depth_m, self.rate_m_s, self.disturbance_m_s2 = depth, rate, disturbance
+        accel = (self.thrust_n - m.drag_kg_m * rate * abs(rate)) / m.mass_kg + disturbance
+        self._estimate = StateEstimate(depth, rate, accel, disturbance)
         return self._estimate

@@ -105,7 +105,7 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
 """Every controller; a kind's code (CTRL_TYPE, telemetry) is its position here."""
 
 ESTIMATORS: tuple[EstimatorSpec, ...] = (
-    EstimatorSpec(name="kalman", summary="Kalman filter on [z, z', z''] (filterpy), gated",
+    EstimatorSpec(name="kalman", summary="Kalman filter on [z, z', z''] (filterpy's equations, scalar), gated",
                   build=lambda p, s, m: KalmanDepthEstimator(p)),
     EstimatorSpec(name="none", summary="finite differences of the pressure depth (no filtering)",
                   build=lambda p, s, m: FiniteDifferenceEstimator(p)),

@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from autopilot.config import AutopilotConfig
 from autopilot.registry import ControllerKind, controller_spec
-from autopilot.supervisor import Mission, Mode, boot
+from autopilot.supervisor import AutopilotStep, Mission, Mode, boot
 from autopilot.types import Reference, StateEstimate
 from depthpilot.config import ConfigError
 from depthpilot.wire import (
@@ -59,6 +60,10 @@ class RunRecord:
     """The controller's internals by name (its registry row's ``internals``; NaN while not flying)."""
     controller: str = ""
     """The controller kind flown."""
+    mode: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    """The autopilot's mode at each step (:class:`~depthpilot.wire.Mode` values)."""
+    failsafe: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    """The failsafe flags raised at each step (:class:`~autopilot.supervisor.Failsafe` bits; 0 = none)."""
 
     @property
     def error_m(self) -> np.ndarray:
@@ -72,10 +77,15 @@ class RunRecord:
 
 
 def run_inprocess(sitl: SitlConfig, autopilot: AutopilotConfig, mission: Mission,
-                  duration_s: float, *, controller: ControllerKind | None = None) -> RunRecord:
+                  duration_s: float, *, controller: ControllerKind | None = None,
+                  on_step: Callable[[VehicleSim, AutopilotStep, float | None], None] | None = None
+                  ) -> RunRecord:
     """Arm, fly ``mission`` in AUTO from t = 0 for ``duration_s`` seconds; record every step.
 
     The autopilot is the same :class:`~autopilot.supervisor.DepthAutopilot` the process runs.
+    ``on_step(sim, step, pressure_pa)`` is called after each control step, before the physics
+    advance (the campaign replay writes its tlog from it); ``pressure_pa`` is the sample the
+    step fused (None if none arrived).
     """
     if controller is not None:
         autopilot = dataclasses.replace(autopilot, controller=controller)
@@ -85,48 +95,62 @@ def run_inprocess(sitl: SitlConfig, autopilot: AutopilotConfig, mission: Mission
     if abs(ratio - round(ratio)) > 1e-9:
         raise ConfigError("physics_rate_hz must be a whole multiple of control_rate_hz")
     ticks_per_control = round(ratio)
-    chunk_ticks = math.gcd(ticks_per_control, sim.ticks_per_sample)
+    ticks_per_sample = sim.ticks_per_sample
+    chunk_ticks = math.gcd(ticks_per_control, ticks_per_sample)
     n_steps = round(duration_s * autopilot.control_rate_hz) + 1
-    cols = {name: np.empty(n_steps) for name in _COLUMNS}
     internal_names = [i.name for i in controller_spec(autopilot.controller).internals]
-    internals = np.full((n_steps, len(internal_names)), np.nan)
     max_thrust_n = sitl.thruster.max_thrust_n
     full_thrust_n = autopilot.model.full_thrust_n
-    est_params = autopilot.estimator
+    depth_from_pressure_m = autopilot.estimator.depth_from_pressure_m
+    plant, step_autopilot, advance, sense_pa = sim.plant, loop.step, sim.advance, sim.sense_pa
+    # One row write per step (cheaper than 13 item writes); columns copied out at the end.
+    table = np.empty((n_steps, len(_COLUMNS)))
+    internals = np.full((n_steps, len(internal_names)), np.nan)
+    width = len(internal_names)
+    modes = np.zeros(n_steps, dtype=np.int64)
+    failsafes = np.zeros(n_steps, dtype=np.int64)
     pending_pa: float | None = None
     for j in range(n_steps):
         # Samples due within the last control period (at most one at equal rates) reach the
         # autopilot at its next step, as they would over the link.
-        if sim.sample_due():
-            sample = sim.sense()
-            if sample is not None:
-                pending_pa = wire_hpa_to_pressure_pa(pressure_pa_to_wire_hpa(sample.pressure_pa))
-        truth = sim.truth()
+        if sim.tick % ticks_per_sample == 0:
+            pa = sense_pa()
+            if pa is not None:
+                pending_pa = wire_hpa_to_pressure_pa(pressure_pa_to_wire_hpa(pa))
         # Same float the autopilot process derives from HIL_SENSOR.time_usec.
-        step = loop.step(usec_to_s(sim.time_usec), pending_pa)
-        measured = (est_params.depth_from_pressure_m(pending_pa) if pending_pa is not None
-                    else np.nan)
+        step = step_autopilot(usec_to_s(sim.time_usec), pending_pa)
+        measured = depth_from_pressure_m(pending_pa) if pending_pa is not None else _NAN
+        if on_step is not None:
+            on_step(sim, step, pending_pa)
         pending_pa = None
+        modes[j] = step.mode.value
+        failsafes[j] = step.failsafe.value
         command = thrust_n_to_wire_control(step.thrust_n, full_thrust_n)
         est, ref = step.estimate or _NO_ESTIMATE, step.reference or _NO_REF
-        row = (sim.time_s, truth.depth_m, truth.heave_rate_m_s, truth.heave_accel_m_s2, measured,
-               est.depth_m, est.heave_rate_m_s, est.heave_accel_m_s2, ref.depth_m, ref.rate_m_s,
-               ref.accel_m_s2, command * max_thrust_n, sim.last_disturbance_n)
-        for name, value in zip(_COLUMNS, row, strict=True):
-            cols[name][j] = value
+        table[j] = (sim.tick / sim.physics_rate_hz, plant.depth_m, plant.heave_rate_m_s,
+                    plant.heave_accel_m_s2, measured, est.depth_m, est.heave_rate_m_s,
+                    est.heave_accel_m_s2, ref.depth_m, ref.rate_m_s, ref.accel_m_s2,
+                    command * max_thrust_n, sim.last_disturbance_n)
         if step.output is not None:
-            internals[j, :len(step.output.internals)] = step.output.internals
+            out = step.output.internals
+            if len(out) == width:
+                internals[j] = out
+            else:
+                internals[j, :len(out)] = out
         if j + 1 < n_steps:
+            if chunk_ticks == ticks_per_control:
+                advance(command, ticks_per_control)
+                continue
             # Advance in chunks that end on every sensor tick in between control ticks.
             done = 0
             while done < ticks_per_control:
                 chunk = min(chunk_ticks, ticks_per_control - done)
-                sim.advance(command, chunk)
+                advance(command, chunk)
                 done += chunk
-                if done < ticks_per_control and sim.sample_due():
-                    sample = sim.sense()
-                    if sample is not None:
-                        pending_pa = wire_hpa_to_pressure_pa(
-                            pressure_pa_to_wire_hpa(sample.pressure_pa))
+                if done < ticks_per_control and sim.tick % ticks_per_sample == 0:
+                    pa = sense_pa()
+                    if pa is not None:
+                        pending_pa = wire_hpa_to_pressure_pa(pressure_pa_to_wire_hpa(pa))
+    cols = dict(zip(_COLUMNS, table.T.copy(), strict=True))
     return RunRecord(**cols, internals={name: internals[:, i] for i, name in enumerate(internal_names)},
-                     controller=autopilot.controller.value)
+                     controller=autopilot.controller.value, mode=modes, failsafe=failsafes)

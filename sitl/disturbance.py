@@ -9,6 +9,7 @@ generator seeded with ``seed``, so d(t) depends only on t and the seed, never on
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,3 +61,46 @@ class Disturbance:
             block = self._rng.uniform(-p.amplitude_n, p.amplitude_n, self._BLOCK)
             self._values.extend(block.tolist())
         return self._values[index]
+
+    def _slot(self, time_s: float) -> int:
+        """Which held value applies at ``time_s``: -1 before the window, the hold index inside it,
+        ``sys.maxsize`` after it. Non-decreasing in time (every operation is monotone)."""
+        p = self.params
+        if time_s < p.start_s:
+            return -1
+        if time_s >= p.stop_s:
+            return sys.maxsize
+        return int((time_s - p.start_s) / p.hold_s + 1e-9)
+
+    def segment(self, tick: int, rate_hz: float) -> tuple[float, int]:
+        """``(d, end)``: d = :meth:`force_n` at ``tick / rate_hz`` and the first tick > ``tick`` at
+        which it may change (``sys.maxsize`` if never): the value holds, bit for bit, over
+        ``[tick, end)``. The physics loop reads d once per hold interval instead of every tick.
+        """
+        value = self.force_n(tick / rate_hz)
+        p = self.params
+        slot = self._slot(tick / rate_hz)
+        if p.amplitude_n == 0.0 or slot == sys.maxsize:
+            return value, sys.maxsize
+        # The change is near the next boundary: try there first, search if that guess misses.
+        boundary_s = p.start_s if slot < 0 else min(p.start_s + (slot + 1) * p.hold_s, p.stop_s)
+        guess_tick = boundary_s * rate_hz
+        if guess_tick < sys.maxsize:  # also False for inf (an infinite hold)
+            guess = max(tick + 1, math.ceil(guess_tick))
+            if self._slot((guess - 1) / rate_hz) == slot != self._slot(guess / rate_hz):
+                return value, guess
+        lo, step = tick, 1  # slot(lo) == slot; find hi with slot(hi) != slot, then bisect
+        while True:
+            hi = tick + step
+            if hi >= sys.maxsize:
+                return value, sys.maxsize
+            if self._slot(hi / rate_hz) != slot:
+                break
+            lo, step = hi, 2 * step
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if self._slot(mid / rate_hz) == slot:
+                lo = mid
+            else:
+                hi = mid
+        return value, hi

@@ -8,12 +8,26 @@ derivatives. Forces are along +z (down): thrust ``u`` > 0 pushes the vehicle dee
 The paper prints ``c z'|z|``; quadratic (Morison) damping is ``c z'|z'|`` (docs/derivations.md,
 interpretation I1). ``b`` is the net buoyancy force (N, positive = positively buoyant, i.e. it
 pushes up, towards -z); the paper has none (b = 0).
+
+Two integrators of the same RK4 scheme live here:
+
+* :meth:`HeavePlant.step`, one step at a time, evaluating m(t) and c(t) at t, t + dt/2, t + dt
+  with :meth:`PlantParams.mass_at` / :meth:`PlantParams.drag_at`: the reference implementation;
+* :func:`rk4_hold`, the fused hot path :class:`~sitl.sim.VehicleSim` runs (both the SITL process
+  and the in-process runner): many steps under a constant force, locals only, with m and c read
+  from a precomputed half-tick grid (:func:`stage_grid`, tick k's stages at (2k, 2k+1, 2k+2) /
+  (2 rate)). The arithmetic of a step is the same as :meth:`HeavePlant.step`'s; only the stage
+  times can differ from ``t + dt/2`` and ``t + dt`` in their last bit, so the two agree exactly
+  when m and c are constant and to ~1e-14 of each quantity's range otherwise
+  (tests/test_fast_paths.py).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+import numpy as np
 
 from depthpilot.config import require
 
@@ -91,8 +105,9 @@ class HeavePlant:
     def step(self, dt_s: float, thrust_n: float, disturbance_n: float) -> None:
         """Advance by ``dt_s`` seconds with classical fourth-order Runge-Kutta.
 
-        Inlined for speed (the SITL runs it at 1 kHz): m(t) and c(t) are evaluated once at each
-        of the three distinct stage times t, t + dt/2 and t + dt.
+        m(t) and c(t) are evaluated once at each of the three distinct stage times t, t + dt/2
+        and t + dt. The reference implementation: the simulator runs the same arithmetic fused
+        over many steps (:func:`rk4_hold`).
         """
         p = self.params
         t, z, w = self.time_s, self.depth_m, self.heave_rate_m_s
@@ -117,3 +132,81 @@ class HeavePlant:
     def truth(self) -> TrueState:
         """Current ground truth."""
         return TrueState(self.time_s, self.depth_m, self.heave_rate_m_s, self.heave_accel_m_s2)
+
+
+Stages = tuple[float, float, float, float]
+"""m and c at a step's midpoint and end: (m(t + dt/2), m(t + dt), c(t + dt/2), c(t + dt))."""
+
+
+def _varying(mean: float, amplitude: float, freq_hz: float, times_s: np.ndarray,
+             sines: dict[float, np.ndarray]) -> list[float]:
+    """``mean (1 + amplitude sin(2 pi f t))`` at ``times_s``, bit for bit as :meth:`PlantParams.mass_at`.
+
+    The sines come from :func:`math.sin`, the C library's scalar sin that ``mass_at`` calls too
+    (numpy's vectorized sin may pick a SIMD kernel per CPU and differ in the last bit); the rest
+    is numpy elementwise float64 arithmetic in the same order as the scalar expression, which
+    IEEE 754 rounds identically.
+    """
+    w = 2.0 * math.pi * freq_hz
+    if amplitude == 0.0 or w == 0.0:  # amplitude * sin(w t) is +-0: m(t) is the constant below
+        return [mean * (1.0 + amplitude * 0.0)] * times_s.size
+    s = sines.get(w)
+    if s is None:
+        s = sines[w] = np.fromiter(map(math.sin, (w * times_s).tolist()), np.float64, times_s.size)
+    values: list[float] = (mean * (1.0 + amplitude * s)).tolist()
+    return values
+
+
+@dataclass(frozen=True, slots=True)
+class StageGrid:
+    """m(t) and c(t) on the half-tick grid t_j = j / (2 rate) for ticks [first_tick, end_tick).
+
+    Tick k's RK4 stages are at t_k, t_k + dt/2, t_k + dt, i.e. grid points 2k, 2k + 1, 2k + 2;
+    a step's end values are the next step's start values. Each value is exactly
+    ``params.mass_at(t_j)`` (``drag_at``).
+    """
+
+    first_tick: int
+    end_tick: int
+    mass_kg: list[float]
+    """m at grid points 2 first_tick ... 2 end_tick."""
+    drag_kg_m: list[float]
+    stages: list[Stages]
+    """Per tick: (m, m, c, c) at its midpoint and end, what :func:`rk4_hold` iterates over."""
+
+
+def stage_grid(params: PlantParams, first_tick: int, ticks: int, rate_hz: float) -> StageGrid:
+    """m and c at the stages of ticks ``first_tick`` .. ``first_tick + ticks - 1`` (:class:`StageGrid`)."""
+    times_s = np.arange(2 * first_tick, 2 * (first_tick + ticks) + 1, dtype=np.float64) / (2.0 * rate_hz)
+    sines: dict[float, np.ndarray] = {}
+    m = _varying(params.mass_kg, params.mass_variation, params.mass_variation_freq_hz, times_s, sines)
+    c = _varying(params.drag_kg_m, params.drag_variation, params.drag_variation_freq_hz, times_s, sines)
+    stages = list(zip(m[1::2], m[2::2], c[1::2], c[2::2], strict=True))
+    return StageGrid(first_tick, first_tick + ticks, m, c, stages)
+
+
+def rk4_hold(depth_m: float, heave_rate_m_s: float, force_n: float, mass_kg: float, drag_kg_m: float,
+             stages: list[Stages], dt_s: float) -> tuple[float, float]:
+    """(z, z') after ``len(stages)`` RK4 steps of ``dt_s`` under the constant net ``force_n``.
+
+    ``force_n`` is u - d - b (N); ``mass_kg``, ``drag_kg_m`` are m and c at the first step's
+    start, ``stages`` the rest (:class:`StageGrid`). The same arithmetic as
+    :meth:`HeavePlant.step`, locals only. ``c w|w|`` is written ``c w w`` with the sign folded
+    into the subtraction (cheaper than ``abs``), which IEEE 754 makes exact but for the sign of a
+    zero: ``(c w)|w|`` is ``-((c w) w)`` for w < 0.
+    """
+    z, w, f, m0, c0 = depth_m, heave_rate_m_s, force_n, mass_kg, drag_kg_m
+    h = 0.5 * dt_s
+    dt6 = dt_s / 6.0
+    for m1, m2, c1, c2 in stages:
+        a1 = ((f - c0 * w * w) if w >= 0.0 else (f + c0 * w * w)) / m0
+        w2 = w + h * a1
+        a2 = ((f - c1 * w2 * w2) if w2 >= 0.0 else (f + c1 * w2 * w2)) / m1
+        w3 = w + h * a2
+        a3 = ((f - c1 * w3 * w3) if w3 >= 0.0 else (f + c1 * w3 * w3)) / m1
+        w4 = w + dt_s * a3
+        a4 = ((f - c2 * w4 * w4) if w4 >= 0.0 else (f + c2 * w4 * w4)) / m2
+        z = z + dt6 * (w + 2.0 * w2 + 2.0 * w3 + w4)
+        w = w + dt6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        m0, c0 = m2, c2
+    return z, w

@@ -70,6 +70,9 @@ class SensorParams:
     quantization_pa: float = 0.0
     """Output resolution (Pa); 0 disables (MS5837-30BA: 20 Pa at OSR 8192)."""
     seed: int = 1
+    dropout_probability: float = 0.0
+    """Probability that a sample is lost (independent per sample; a random packet loss, where a
+    DROPOUT fault is a window of silence); 0 disables."""
     faults: tuple[SensorFault, ...] = ()
 
     def __post_init__(self) -> None:
@@ -82,6 +85,7 @@ class SensorParams:
         require(0 <= self.delay_s <= 10, "delay_s must be in [0, 10]")
         require(self.quantization_pa >= 0, "quantization_pa must be >= 0")
         require(self.seed >= 0, "seed must be >= 0")
+        require(0 <= self.dropout_probability < 1, "dropout_probability must be in [0, 1)")
 
     @property
     def pa_per_m(self) -> float:
@@ -104,7 +108,18 @@ class PressureSample:
 
 
 class PressureSensor:
-    """Samples the true depth into noisy absolute pressure; call :meth:`sample` at ``rate_hz``."""
+    """Samples the true depth into noisy absolute pressure; call :meth:`sample` at ``rate_hz``.
+
+    Every random draw goes through :meth:`_normal` or :meth:`_uniform`. Without spike faults every
+    draw is a standard normal, so the normals are drawn a block at a time (numpy's Generator
+    gives the same sequence drawn one by one or in blocks); a spike fault or a dropout probability
+    interleaves uniform draws, and then every draw is made one by one. A new kind of draw must
+    clear ``_blocked``
+    for the settings that need it, or the sequence changes: :meth:`_uniform` refuses to run on a
+    blocked sensor.
+    """
+
+    _NORMAL_BLOCK = 1024
 
     def __init__(self, params: SensorParams) -> None:
         self.params = params
@@ -112,8 +127,14 @@ class PressureSensor:
         self._bias_pa = 0.0
         self._last_time_s: float | None = None
         self._last_good_pa: float | None = None
-        self._pipeline: deque[PressureSample] = deque()
+        self._pipeline: deque[tuple[float, float]] = deque()
         self._delay_samples = round(params.delay_s * params.rate_hz)
+        self._pa_per_m = params.pa_per_m
+        self._noise_pa = params.noise_pa
+        self._blocked = (not any(f.kind is FaultKind.SPIKES for f in params.faults)
+                         and params.dropout_probability == 0.0)
+        self._normals: list[float] = []
+        self._next_normal = 0
 
     def ideal_pressure_pa(self, depth_m: float) -> float:
         """Noise-free ``p_atm + rho g z`` (Pa)."""
@@ -125,28 +146,58 @@ class PressureSensor:
                 return fault
         return None
 
-    def sample(self, time_s: float, depth_m: float) -> PressureSample | None:
-        """Reading for true depth ``depth_m`` at ``time_s``; None while a dropout is active."""
+    def _normal(self) -> float:
+        if not self._blocked:
+            return float(self._rng.standard_normal())
+        i = self._next_normal
+        if i >= len(self._normals):
+            self._normals, i = self._rng.standard_normal(self._NORMAL_BLOCK).tolist(), 0
+        self._next_normal = i + 1
+        return self._normals[i]
+
+    def _uniform(self) -> float:
+        if self._blocked:
+            raise RuntimeError("uniform draw on a sensor that draws its normals in blocks")
+        return float(self._rng.random())
+
+    def _measure(self, time_s: float, depth_m: float) -> tuple[float, float] | None:
+        """(time, pressure) of the reading that leaves the sensor now, or None."""
         p = self.params
         if self._last_time_s is not None and p.bias_drift_pa_sqrt_s > 0.0:
             dt_s = max(0.0, time_s - self._last_time_s)
-            self._bias_pa += p.bias_drift_pa_sqrt_s * math.sqrt(dt_s) * self._rng.standard_normal()
+            self._bias_pa += p.bias_drift_pa_sqrt_s * math.sqrt(dt_s) * self._normal()
         self._last_time_s = time_s
-        noise_pa = p.noise_pa * self._rng.standard_normal() if p.noise_pa > 0.0 else 0.0
-        pressure_pa = self.ideal_pressure_pa(depth_m) + self._bias_pa + noise_pa
-        spikes = self._active(FaultKind.SPIKES, time_s)
-        if spikes is not None and self._rng.random() < spikes.spike_probability:
-            pressure_pa += spikes.spike_pa if self._rng.random() < 0.5 else -spikes.spike_pa
+        noise_pa = self._noise_pa * self._normal() if self._noise_pa > 0.0 else 0.0
+        pressure_pa = p.atmospheric_pa + self._pa_per_m * depth_m + self._bias_pa + noise_pa
+        faults = p.faults
+        if faults:
+            spikes = self._active(FaultKind.SPIKES, time_s)
+            if spikes is not None and self._uniform() < spikes.spike_probability:
+                pressure_pa += spikes.spike_pa if self._uniform() < 0.5 else -spikes.spike_pa
         if p.quantization_pa > 0.0:
             pressure_pa = round(pressure_pa / p.quantization_pa) * p.quantization_pa
-        if self._active(FaultKind.STUCK, time_s) is not None and self._last_good_pa is not None:
+        if faults and self._active(FaultKind.STUCK, time_s) is not None and self._last_good_pa is not None:
             pressure_pa = self._last_good_pa
         else:
             self._last_good_pa = pressure_pa
-        self._pipeline.append(PressureSample(time_s, pressure_pa, p.temperature_c))
-        if len(self._pipeline) <= self._delay_samples:
+        out = (time_s, pressure_pa)
+        if self._delay_samples:
+            self._pipeline.append(out)
+            if len(self._pipeline) <= self._delay_samples:
+                return None
+            out = self._pipeline.popleft()
+        if faults and self._active(FaultKind.DROPOUT, time_s) is not None:
             return None
-        out = self._pipeline.popleft()
-        if self._active(FaultKind.DROPOUT, time_s) is not None:
+        if p.dropout_probability > 0.0 and self._uniform() < p.dropout_probability:
             return None
         return out
+
+    def sample(self, time_s: float, depth_m: float) -> PressureSample | None:
+        """Reading for true depth ``depth_m`` at ``time_s``; None while a dropout is active."""
+        out = self._measure(time_s, depth_m)
+        return None if out is None else PressureSample(out[0], out[1], self.params.temperature_c)
+
+    def sample_pa(self, time_s: float, depth_m: float) -> float | None:
+        """:meth:`sample`'s pressure (Pa) alone (the same reading and draws)."""
+        out = self._measure(time_s, depth_m)
+        return None if out is None else out[1]

@@ -3,6 +3,13 @@
 Time advances in whole physics ticks (``physics_rate_hz``), so simulated time is exact
 (``tick / physics_rate_hz``) and a run with a given seed is bit-identical whoever drives it:
 the in-process runner or the SITL process.
+
+:meth:`VehicleSim.advance` is the hot path of both (1 kHz RK4 = ten steps per 100 Hz sample). It
+runs :func:`~sitl.plant.rk4_hold` over spans of constant force: m(t) and c(t) come from a
+half-tick grid computed a second at a time (:func:`~sitl.plant.stage_grid`), the disturbance
+once per hold interval (:meth:`~sitl.disturbance.Disturbance.segment`), and the thrust once per
+call when the thruster has neither lag nor slew limit (its force is then constant over the call);
+with lag or slew the thruster is stepped every tick as before.
 """
 
 from __future__ import annotations
@@ -10,7 +17,7 @@ from __future__ import annotations
 from depthpilot.wire import USEC_PER_S
 from sitl.config import SitlConfig
 from sitl.disturbance import Disturbance
-from sitl.plant import HeavePlant, TrueState
+from sitl.plant import HeavePlant, StageGrid, TrueState, rk4_hold, stage_grid
 from sitl.sensor import PressureSample, PressureSensor
 from sitl.thruster import Thruster
 
@@ -30,6 +37,13 @@ class VehicleSim:
         self.dt_s = 1.0 / self.physics_rate_hz
         self.ticks_per_sample = round(self.physics_rate_hz / config.sensor.rate_hz)
         self.last_disturbance_n = 0.0
+        # m and c on the half-tick grid, a second of ticks at a time (built for these params).
+        self._grid_ticks = max(1, round(self.physics_rate_hz))
+        self._grid: StageGrid | None = None
+        self._grid_params = config.plant
+        # The disturbance value and the first tick it may change at.
+        self._dist_n = 0.0
+        self._dist_end = 0
 
     @property
     def time_s(self) -> float:
@@ -49,18 +63,53 @@ class VehicleSim:
         """Take the sensor reading at the current time (None during dropout or delay fill)."""
         return self.sensor.sample(self.time_s, self.plant.depth_m)
 
+    def sense_pa(self) -> float | None:
+        """:meth:`sense`'s pressure (Pa) alone, without building the sample (same draws)."""
+        return self.sensor.sample_pa(self.time_s, self.plant.depth_m)
+
+    def _new_grid(self, tick: int) -> StageGrid:
+        """The stage grid of the second starting at ``tick``."""
+        params = self.plant.params
+        grid = self._grid = stage_grid(params, tick, self._grid_ticks, self.physics_rate_hz)
+        self._grid_params = params
+        return grid
+
     def advance(self, command: float, ticks: int = 1) -> None:
         """Hold the normalized thrust ``command`` for ``ticks`` physics steps."""
-        plant, thruster, dist, dt = self.plant, self.thruster, self.disturbance, self.dt_s
-        for _ in range(ticks):
-            t = self.tick / self.physics_rate_hz
-            d = dist.force_n(t)
-            thrust_n = thruster.step(dt, command)
-            plant.time_s = t
-            plant.step(dt, thrust_n, d)
-            self.tick += 1
-            self.last_disturbance_n = d
-        plant.time_s = self.time_s
+        plant, dt = self.plant, self.dt_s
+        tick, end = self.tick, self.tick + ticks
+        if tick < end:
+            tp = self.thruster.params
+            # Without lag or slew the thruster's output is the same every tick: step it once,
+            # and integrate whole spans of constant force.
+            lagged = tp.time_constant_s > 0.0 or tp.rate_limit_n_s > 0.0
+            thrust_n = self.thruster.step(dt, command)
+            buoyancy_n = plant.params.net_buoyancy_n
+            z, w = plant.depth_m, plant.heave_rate_m_s
+            while True:
+                if tick >= self._dist_end:
+                    self._dist_n, self._dist_end = self.disturbance.segment(tick, self.physics_rate_hz)
+                grid = self._grid
+                if (grid is None or not grid.first_tick <= tick < grid.end_tick
+                        or plant.params is not self._grid_params):
+                    grid = self._new_grid(tick)
+                i = tick - grid.first_tick
+                span = 1 if lagged else min(end, self._dist_end, grid.end_tick) - tick
+                force_n = thrust_n - self._dist_n - buoyancy_n  # as HeavePlant.step forms it
+                z, w = rk4_hold(z, w, force_n, grid.mass_kg[2 * i], grid.drag_kg_m[2 * i],
+                                grid.stages[i:i + span], dt)
+                tick += span
+                if tick >= end:
+                    break
+                if lagged:
+                    thrust_n = self.thruster.step(dt, command)
+            m2, c2 = grid.mass_kg[2 * (i + span)], grid.drag_kg_m[2 * (i + span)]
+            plant.depth_m, plant.heave_rate_m_s = z, w
+            # Acceleration at the end of the step under the same inputs (ground truth for logs).
+            plant.heave_accel_m_s2 = (force_n - c2 * w * abs(w)) / m2
+            self.last_disturbance_n = self._dist_n
+            self.tick = tick
+        plant.time_s = tick / self.physics_rate_hz
 
     def truth(self) -> TrueState:
         """Ground truth now."""

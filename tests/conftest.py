@@ -146,6 +146,11 @@ _WATCHDOG = pytest.StashKey[threading.Timer]()
 
 def pytest_sessionstart(session: pytest.Session) -> None:
     _become_subreaper()
+    # multiprocessing's resource tracker (started by the first process pool or Dask LocalCluster)
+    # lives as long as this process by design; start it now so it belongs to the baseline.
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()
     session.stash[_BASELINE] = set(live_descendants())  # whatever ran before the tests: not ours
     session.stash[_FIRST_SEEN] = {}
 

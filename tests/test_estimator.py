@@ -130,3 +130,103 @@ def test_kalman_beats_finite_differences_on_noisy_rates() -> None:
     fd_rms = float(np.sqrt(np.mean(np.square(fd_err[500:]))))
     assert fd_rms == pytest.approx(math.sqrt(2) * 0.02 / 0.01, rel=0.1)  # sqrt(2) sigma / dt
     assert kf_rms < fd_rms / 100.0
+
+
+def _kalman_pair_run(seed: int, steps: int) -> tuple[dict[str, float], int, int]:
+    """The scalar and the filterpy backend side by side on one noisy, awkward sequence.
+
+    Noise, 2 % outliers of 0.5-2 m (gated), 5 % missing samples, depth jumps of 2.5 m (gated,
+    then re-initialized after ``gate_reset_after`` rejections), dt changing between 5 and 20 ms
+    with last-bit jitter and zeros, and two retunes. Returns the largest difference of x, P and K
+    over the run (relative: x to each component's range, P and K entry by entry), the rejected
+    and re-initialization counts.
+    """
+    rng = np.random.default_rng(seed)
+    params = EstimatorParams(gate_reset_after=30)
+    scalar, reference = KalmanDepthEstimator(params), KalmanDepthEstimator(params, backend="filterpy")
+    assert scalar.backend == "scalar" and type(scalar.kf).__name__ == "ScalarKalmanFilter"
+    z, v, dt, jump = 2.0, 0.0, 0.01, 2.5
+    x_diff, x_range = np.zeros(3), np.zeros(3)
+    worst = {"x": 0.0, "P": 0.0, "K": 0.0}
+    reinits, jump_at = 0, -1
+    for k in range(steps):
+        if rng.random() < 0.01:
+            dt = float(rng.choice([0.01, 0.02, 0.005, 0.0125]))
+        dt_k = 0.0 if rng.random() < 0.01 else dt + (1e-12 if rng.random() < 0.3 else 0.0)
+        v = 0.999 * v + 0.05 * rng.standard_normal() * math.sqrt(dt_k)
+        z += v * dt_k
+        if rng.random() < 0.001 and jump_at < k:
+            jump_at = k
+            z, jump = z + jump, -jump  # up, then down: depth stays within a few metres
+        measured = z + params.measurement_noise_m * rng.standard_normal()
+        if rng.random() < 0.02:
+            measured += float(rng.choice([-1.0, 1.0])) * float(rng.uniform(0.5, 2.0))
+        pressure = None if rng.random() < 0.05 else _pressure(params, measured)
+        if k in (steps // 3, 2 * steps // 3):
+            params = EstimatorParams(measurement_noise_m=float(rng.uniform(0.01, 0.05)),
+                                     jerk_psd_m2_s5=float(rng.uniform(1e-4, 1e-2)), gate_reset_after=30)
+            scalar.retune(params)
+            reference.retune(params)
+        before = scalar.rejected_count
+        est_s = scalar.update(dt_k, pressure)
+        reference.update(dt_k, pressure)
+        reinits += scalar.rejected_count > before and est_s.heave_rate_m_s == 0.0
+        assert scalar.rejected_count == reference.rejected_count, k  # the same gating decisions
+        assert scalar.initialized and reference.initialized
+        xs, xr = scalar.kf.x, np.asarray(reference.kf.x)
+        x_diff, x_range = np.maximum(x_diff, np.abs(xs - xr)), np.maximum(x_range, np.abs(xr))
+        for name, a, b in (("P", scalar.kf.P, reference.kf.P), ("K", scalar.kf.K, reference.kf.K)):
+            assert a.shape == b.shape
+            rel = np.divide(np.abs(a - b), np.abs(b), out=np.zeros_like(b), where=b != 0.0)
+            worst[name] = max(worst[name], float(np.max(rel)))
+            assert np.all((a == 0.0) == (b == 0.0))
+        assert (est_s.depth_m, est_s.var_depth_m2) == (scalar.kf.x[0], scalar.kf.P[0, 0])
+    worst["x"] = float(np.max(x_diff / x_range))
+    return worst, scalar.rejected_count, reinits
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_scalar_kalman_filter_matches_filterpy(seed: int) -> None:
+    worst, rejected, reinits = _kalman_pair_run(seed, 20_000)
+    assert rejected > 300 and reinits >= 5  # the sequence did exercise the gate and the resets
+    # Measured over seeds 0-2: x 3.3e-14 of its range, P 2.6e-14 and K 1.4e-14 relative per entry.
+    # filterpy's 3x3 products go through OpenBLAS (FMA kernels picked per CPU), so its last bits
+    # are machine-dependent; the scalar filter's are not.
+    assert all(value <= 1e-12 for value in worst.values()), worst
+
+
+def test_scalar_kalman_filter_dense_path_matches_filterpy() -> None:
+    # Any F (not the constant-acceleration form) takes the dense path: filterpy's equations too.
+    from filterpy.kalman import KalmanFilter
+
+    from autopilot.estimator import ScalarKalmanFilter
+
+    rng = np.random.default_rng(3)
+    fast, ref = ScalarKalmanFilter(), KalmanFilter(dim_x=3, dim_z=1)
+    ref.H = np.array([[1.0, 0.0, 0.0]])
+    f = np.eye(3) + 0.05 * rng.standard_normal((3, 3))
+    q = 1e-3 * np.eye(3) + 1e-4 * np.ones((3, 3))
+    for target in (fast, ref):
+        target.F, target.Q, target.R = f, q, np.array([[4e-4]])
+        target.x = np.array([1.0, -0.2, 0.05])
+        target.P = np.diag([1e-2, 0.3, 0.2])
+    assert fast.H.tolist() == ref.H.tolist()
+    for k in range(3000):
+        fast.predict()
+        ref.predict()
+        if k % 3:
+            z = float(rng.normal(1.0, 0.02))
+            fast.update(z)
+            ref.update(np.array([z]))
+        np.testing.assert_allclose(fast.x, ref.x.ravel(), rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(fast.P, ref.P, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(fast.K, ref.K, rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(fast.F, f)
+    np.testing.assert_allclose(fast.Q, q, rtol=0, atol=0)
+
+
+def test_unknown_kalman_backend_is_refused() -> None:
+    from depthpilot.config import ConfigError
+
+    with pytest.raises(ConfigError, match="backend"):
+        KalmanDepthEstimator(EstimatorParams(), backend="numpy")
