@@ -20,7 +20,7 @@ from depthpilot.dialect import mavlink
 from depthpilot.wire import ARM_PARAM, AUTOPILOT_COMPID, DISARM_PARAM, VEHICLE_SYSID_DEFAULT, Mode
 from depthpilot.zenoh_link import ground_options
 from ground.logread import FlightLog, read_flight
-from ground.metrics import rmse, total_variation_per_s
+from ground.metrics import nan_rmse, total_variation_per_s
 from ground.recorder import BackgroundRecording
 from ground.vehicle import GroundError, VehicleClient
 from lab.stack import Stack, StackConfig, free_tcp_port
@@ -50,7 +50,8 @@ def _arm(vehicle: VehicleClient, timeout_s: float) -> None:
 
 
 def flight_summary(flight: FlightLog) -> dict[str, float]:
-    """Metrics over the AUTO part of the flight, errors against SITL ground truth."""
+    """Metrics over the AUTO part of the flight, errors against SITL ground truth (over the rows that
+    have it: a log cut between a 'ctrl' row and its 'sim_truth' ends with a row without truth)."""
     auto = flight.ctrl["mode"] == Mode.AUTO.value
     if not np.any(auto):
         raise GroundError("the log holds no AUTO flight")
@@ -58,11 +59,12 @@ def flight_summary(flight: FlightLog) -> dict[str, float]:
     err = flight.truth["depth_m"][auto] - flight.ctrl["depth_ref_m"][auto]
     thrust = flight.ctrl["thrust_n"][auto]
     est_err = flight.ctrl["depth_est_m"][auto] - flight.truth["depth_m"][auto]
-    return {"duration_s": float(t[-1] - t[0]), "rmse_m": rmse(err),
+    return {"duration_s": float(t[-1] - t[0]), "rmse_m": nan_rmse(err),
             "max_abs_error_m": float(np.nanmax(np.abs(err))),
             "peak_thrust_n": float(np.max(np.abs(thrust))),
             "chattering_n_per_s": total_variation_per_s(t, thrust),
-            "estimator_rmse_m": rmse(est_err), "max_depth_m": float(np.nanmax(flight.truth["depth_m"][auto]))}
+            "estimator_rmse_m": nan_rmse(est_err),
+            "max_depth_m": float(np.nanmax(flight.truth["depth_m"][auto]))}
 
 
 def plot_flight(flight: FlightLog, path: Path, title: str) -> None:

@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from depthpilot.wire import Mode
@@ -78,7 +79,9 @@ def test_demo_flies_logs_and_analyses(tmp_path: Path, controller: str) -> None:
     auto = flight.ctrl["mode"] == Mode.AUTO.value
     err = flight.truth["depth_m"][auto] - flight.ctrl["depth_ref_m"][auto]
     assert auto.sum() > 5000  # > 100 s of AUTO at 50 Hz
-    assert float((err**2).mean() ** 0.5) < 0.02
+    # A log may end between a 'ctrl' row and its truth (seen under load): at most the last rows lack it.
+    assert np.isfinite(err[:-2]).all()
+    assert float(np.nanmean(err**2) ** 0.5) < 0.02
     assert abs(float(flight.truth["depth_m"][auto].max()) - 5.0) < 0.05  # the deepest waypoint
 
 
