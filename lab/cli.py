@@ -127,11 +127,14 @@ def _campaign_run(args: argparse.Namespace, console: Any) -> int:
         TimeRemainingColumn,
     )
 
+    from depthpilot.config import ConfigError
     from lab.campaign.engine import CampaignError, EngineOptions, run_campaign
     from lab.campaign.report import write_report
     from lab.campaign.spec import load_spec
     from lab.campaign.store import CampaignStore, columns
 
+    if args.workers is not None and args.workers < 1 and not args.scheduler:
+        raise ConfigError("--workers must be >= 1")
     spec = load_spec(Path(args.spec))
     out = Path(args.out)
     options = EngineOptions(workers=args.workers, scheduler=args.scheduler)
@@ -149,6 +152,7 @@ def _campaign_run(args: argparse.Namespace, console: Any) -> int:
 
         try:
             result = run_campaign(spec, out, options, resume=args.resume, on_start=started,
+                                  on_warning=lambda text: progress.console.print(f"[yellow]warning:[/] {text}"),
                                   on_progress=lambda p: progress.update(task, completed=p.done,
                                                                         failed=p.failed))
         except CampaignError as exc:
@@ -192,11 +196,17 @@ def _campaign_replay(args: argparse.Namespace, console: Any) -> int:
     for m in METRICS:
         table.add_row(m, f"{result.stored[m]:.6g}", f"{result.replayed[m]:.6g}")
     type(console)().print(table)
-    same = "identical to the stored run" if result.identical else "differs from the stored run"
-    if not args.stack and not result.identical:
-        print(f"depthpilot-ground campaign: replay {same}", file=sys.stderr)
+    if args.stack:
+        ok = result.agrees()
+        same = ("agree with the stored run to float32 resolution" if ok else
+                "DIFFER from the stored run beyond float32 resolution")
+    else:
+        ok = result.identical
+        same = "are identical to the stored run" if ok else "DIFFER from the stored run"
+    if not ok:
+        print(f"depthpilot-ground campaign: the replay's metrics {same} (tlog: {result.tlog})", file=sys.stderr)
         return 1
-    print(f"tlog: {result.tlog} (status stored: {result.stored['status']}; metrics {same})")
+    print(f"tlog: {result.tlog} (status stored: {result.stored['status']}; the metrics {same})")
     return 0
 
 

@@ -303,14 +303,15 @@ def test_sensor_delay_read_back() -> None:
 
 
 def test_sensor_rate_read_back_and_snapped() -> None:
-    _, record, flown = _sensor_error({"noise_m": 0.0, "sensor_rate_hz": 25.0})
-    present = np.isfinite(record.depth_measured_m)
-    assert present.mean() == pytest.approx(0.25, abs=0.002)
-    assert flown["sensor_rate_hz"] == 25.0
-    _, _, flown = _sensor_error({"noise_m": 0.0, "sensor_rate_hz": 30.0})
+    # In lockstep the autopilot steps once per sample, so the sensor rate is also the control rate.
+    record, _, ap, flown = _fly_fixed({"noise_m": 0.0, "sensor_rate_hz": 25.0})
+    assert np.isfinite(record.depth_measured_m).all()
+    assert np.allclose(np.diff(record.time_s), 0.04)
+    assert flown["sensor_rate_hz"] == 25.0 and ap.control_rate_hz == 25.0
+    _, _, _, flown = _fly_fixed({"noise_m": 0.0, "sensor_rate_hz": 30.0}, duration_s=6.0)
     assert flown["sensor_rate_hz"] == pytest.approx(1000.0 / 33)
-    _, _, flown = _sensor_error({"noise_m": 0.0, "sensor_rate_hz": 400.0})
-    assert flown["sensor_rate_hz"] == 100.0  # at most the control rate
+    record, _, _, flown = _fly_fixed({"noise_m": 0.0, "sensor_rate_hz": 400.0}, duration_s=6.0)
+    assert flown["sensor_rate_hz"] == 500.0 and np.allclose(np.diff(record.time_s), 0.002)
     _tested("sensor_rate_hz")
 
 
@@ -559,7 +560,7 @@ def test_replay_in_process_reproduces_the_stored_run_and_its_tlog_reads_like_a_f
     out = subprocess.run([str(BIN / "depthpilot-ground"), "campaign", "replay", str(reference), "--run",
                           "tuned/2"], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert "identical to the stored run" in out.stdout
+    assert "are identical to the stored run" in out.stdout
     tlog = reference / "replay" / "tuned_2.tlog"
     from ground.logread import read_flight
 
@@ -574,6 +575,7 @@ def test_replay_in_process_reproduces_the_stored_run_and_its_tlog_reads_like_a_f
 
     report = json.loads(analyzed.stdout)
     assert report, analyzed.stdout
+    assert "lost" not in analyzed.stderr, analyzed.stderr  # sequence numbers run on, as a live log's
     bad = subprocess.run([str(BIN / "depthpilot-ground"), "campaign", "replay", str(reference), "--run",
                           "nope/1"], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "no arm 'nope'" in bad.stderr
@@ -619,7 +621,7 @@ def test_a_mission_file_campaign_flies_and_replays_through_the_stack(tmp_path: P
     spec_path = tmp_path / "specs" / "c.toml"
     spec_path.write_text('[campaign]\nruns = 2\nduration_s = 16\ntransient_s = 4\nmission = "m.toml"\n'
                          'worst_runs = 0\n\n[[arm]]\nname = "t"\npreset = "tuned"\ncontroller = "asmc"\n\n'
-                         '[factors]\nmass_scale = [0.9, 1.1]\nnoise_m = 0.01\n')
+                         '[factors]\nmass_scale = [0.9, 1.1]\nnoise_m = 0.01\nsensor_rate_hz = 50.0\n')
     out = tmp_path / "out"
     ground = str(BIN / "depthpilot-ground")
     run = subprocess.run([ground, "campaign", str(spec_path), "--out", str(out), "--workers", "1",
@@ -636,6 +638,58 @@ def test_a_mission_file_campaign_flies_and_replays_through_the_stack(tmp_path: P
     assert float(np.nanmax(record.depth_ref_m)) == pytest.approx(1.0, abs=1e-6)  # the file's mission
     err = record.error_m[record.time_s >= 4.0]
     assert float(np.max(np.abs(err))) == pytest.approx(rows[1]["max_error_m"], rel=1e-4, abs=1e-5)
+    assert "agree with the stored run to float32 resolution" in stack.stdout  # 50 Hz: the control rate too
+    # The mission file changed under a campaign: --resume refuses (it would mix two missions).
+    (tmp_path / "specs" / "m.toml").write_text(MISSION.replace("depth_m = 0.4", "depth_m = 0.5"))
+    again = subprocess.run([ground, "campaign", str(spec_path), "--out", str(out), "--workers", "1",
+                            "--no-progress", "--resume"], capture_output=True, text=True, timeout=120)
+    assert again.returncode == 2 and "mission file m.toml changed" in again.stderr
+
+
+def test_a_damaged_part_is_set_aside_and_its_runs_flown_again(reference: Path, tmp_path: Path) -> None:
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(reference, out)
+    parts = sorted((out / PARTS).glob("part-*.parquet"))
+    lost = pq.read_table(parts[0]).num_rows
+    parts[0].write_bytes(parts[0].read_bytes()[:100])  # truncated, as by a full disk
+    (out / PARTS / "part-9-1-000001.parquet").write_text("hello")  # not a part at all
+    warnings: list[str] = []
+    run = run_campaign(_spec(), out, EngineOptions(workers=1), resume=True, on_warning=warnings.append)
+    assert len(warnings) == 2 and all("set aside" in w for w in warnings)
+    assert run.flown == lost >= 1 and len(list((out / PARTS).glob("*.damaged"))) == 2
+    _same_rows(_rows(reference), _rows(out))
+
+
+def test_no_converged_run_still_gives_a_report_with_plots(tmp_path: Path) -> None:
+    text = ('[campaign]\nruns = 3\nduration_s = 8\nworst_runs = 1\n\n[[arm]]\nname = "a"\npreset = "tuned"\n'
+            'controller = "asmc"\n\n[factors]\nnoise_m = [0.2, 0.3]\n')
+    spec = _spec(text)
+    out = tmp_path / "o"
+    run_campaign(spec, out, EngineOptions(workers=1))
+    cols = columns(pq.read_table(out / RUNS))
+    assert set(cols["status"]) == {"not_converged"}
+    write_report(spec, cols, out, plots=True)
+    assert (out / "factors_rmse_converged_m.png").is_file() and (out / "cdfs.png").is_file()
+
+
+def test_a_param_that_makes_every_run_fail_is_refused_up_front() -> None:
+    spec = _spec(SMALL.replace("{ ASMC_LAMBDA = 1.1 }", "{ LOOP_RATE_HZ = 7 }"))
+    with pytest.raises(ConfigError, match=r"arm tuned: .*physics_rate_hz"):
+        make_plan(spec)
+
+
+@pytest.mark.parametrize("address", ["nonsense://foo", "http://127.0.0.1:1"])
+def test_a_scheduler_address_of_another_scheme_is_a_one_line_error(tmp_path: Path, address: str) -> None:
+    spec_path = tmp_path / "small.toml"
+    spec_path.write_text(SMALL)
+    out = subprocess.run([str(BIN / "depthpilot-ground"), "campaign", str(spec_path), "--out",
+                          str(tmp_path / "o"), "--scheduler", address, "--no-progress"],
+                         capture_output=True, text=True, timeout=90)
+    assert out.returncode == 1 and "Traceback" not in out.stderr, out.stderr
+    assert "no Dask scheduler at" in out.stderr
+    assert not (tmp_path / "o").exists()  # a failed start leaves no half-made campaign
 
 
 def test_an_unreachable_scheduler_is_a_one_line_error(tmp_path: Path) -> None:

@@ -88,7 +88,7 @@ def dask_client(options: EngineOptions) -> Iterator[Any]:
     if options.scheduler:
         try:
             client = Client(options.scheduler, timeout=options.connect_timeout_s)
-        except OSError as exc:
+        except (OSError, ValueError) as exc:  # ValueError: not an address (e.g. a wrong scheme)
             raise CampaignError(f"no Dask scheduler at {options.scheduler}: {exc}") from None
         try:
             client.wait_for_workers(1, timeout=options.connect_timeout_s)
@@ -133,24 +133,33 @@ def worker_count(client: Any) -> int:
 
 def run_campaign(spec: CampaignSpec, out_dir: Path, options: EngineOptions, *, resume: bool = False,
                  on_progress: Callable[[Progress], None] | None = None,
-                 on_start: Callable[[int, int, int], None] | None = None) -> CampaignRun:
+                 on_start: Callable[[int, int, int], None] | None = None,
+                 on_warning: Callable[[str], None] | None = None) -> CampaignRun:
     """Fly every missing run of ``spec`` into ``out_dir``; merge ``runs.parquet`` at the end (also
-    after Ctrl-C, which is re-raised as ``KeyboardInterrupt`` once what finished is stored)."""
+    after Ctrl-C, which is re-raised as ``KeyboardInterrupt`` once what finished is stored).
+
+    Nothing is written before the SPEC is resolved and the cluster is up, so a bad SPEC or an
+    unreachable scheduler leaves no directory behind. A damaged part found on --resume is set
+    aside (``*.damaged``) with a warning and its runs are flown again."""
     from distributed import as_completed
 
     plan = make_plan(spec)
     store = CampaignStore(out_dir, spec)
-    store.open(resume=resume)
-    stored = store.read_parts()
-    done = set(zip(stored["arm"].to_pylist(), stored["sample"].to_pylist(), strict=True))
-    names = [a.name for a in spec.arms]
-    tasks = [t for t in tasks_of(spec) if (names[t.arm], t.sample) not in done]
-    total = spec.settings.runs * len(spec.arms)
-    skipped = total - len(tasks)
+    store.check(resume=resume)
     t0 = time.perf_counter()
-    failed = sum(1 for status in stored["status"].to_pylist() if status != "ok")
-    flown = 0
     with dask_client(options) as client:
+        store.open(resume=resume)
+        stored = store.read_parts()
+        for path, why in store.set_aside_damaged():
+            if on_warning is not None:
+                on_warning(f"{path.name} is damaged ({why}): set aside, its runs are flown again")
+        done = set(zip(stored["arm"].to_pylist(), stored["sample"].to_pylist(), strict=True))
+        names = [a.name for a in spec.arms]
+        tasks = [t for t in tasks_of(spec) if (names[t.arm], t.sample) not in done]
+        total = spec.settings.runs * len(spec.arms)
+        skipped = total - len(tasks)
+        failed = sum(1 for status in stored["status"].to_pylist() if status != "ok")
+        flown = 0
         workers = worker_count(client)
         size = batch_size(len(tasks), workers, spec.settings.batch_size)
         if on_start is not None:

@@ -32,6 +32,10 @@ from lab.campaign.spec import CampaignSpec, spec_from_toml
 from lab.campaign.store import META_NAME, RUNS, SPEC_NAME, CampaignStore, columns
 from sitl.sim import VehicleSim
 
+STACK_REL_TOL = 1e-3
+STACK_ABS_TOL = 1e-4
+"""How close a ``--stack`` replay's metrics must come to the stored ones (its log is float32)."""
+
 TLOG_EPOCH_US = 1_767_225_600_000_000
 """Wall stamp of simulated t = 0 in a replayed tlog (2026-01-01 UTC): fixed, so a replay's file
 is the same every time."""
@@ -49,6 +53,12 @@ class Replayed:
     def identical(self) -> bool:
         """Every metric equal to the stored one (NaN equal to NaN)."""
         return all(_same(self.stored[m], self.replayed[m]) for m in METRICS)
+
+    def agrees(self, rel: float = STACK_REL_TOL, abs_: float = STACK_ABS_TOL) -> bool:
+        """Every metric within ``rel`` (relative) or ``abs_`` of the stored one, NaN where it is NaN:
+        what a stack replay can promise, its log carrying float32."""
+        return all(_same(a, b) or (math.isfinite(a) and math.isfinite(b) and math.isclose(
+            a, b, rel_tol=rel, abs_tol=abs_)) for a, b in ((self.stored[m], self.replayed[m]) for m in METRICS))
 
 
 def _same(a: float, b: float) -> bool:
@@ -104,6 +114,7 @@ class _TlogSink:
 
     def _write(self, mav: Any, msg: Any, time_usec: int) -> None:
         self.writer.write(msg.pack(mav), TLOG_EPOCH_US + time_usec)
+        mav.seq = (mav.seq + 1) % 256  # as MAVLink.send does: readers count gaps by sequence
 
     def __call__(self, sim: VehicleSim, step: AutopilotStep, pressure_pa: float | None) -> None:
         t_usec = sim.time_usec

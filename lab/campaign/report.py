@@ -156,6 +156,15 @@ def worst_samples(arm: ArmTable, k: int) -> list[int]:
 
 # -- plots -------------------------------------------------------------------------------------------
 
+_LOG_METRICS = ("chattering_n_s", "energy_n2_s", "max_error_m", "rmse_m", "rmse_converged_m")
+
+
+def _log_if_positive(set_scale: Callable[[str], None], metric: str, values: Sequence[np.ndarray]) -> None:
+    """Log axis for the spread-out metrics, when there is something positive to show."""
+    if metric in _LOG_METRICS and any(np.any(np.isfinite(v) & (v > 0)) for v in values):
+        set_scale("log")
+
+
 def _colors(n: int) -> list[Any]:
     from ground.plots import plt
 
@@ -181,11 +190,11 @@ def plot_cdfs(arms: Sequence[ArmTable], path: Path) -> None:
         ax.set_title(m, fontsize=9)
         ax.set_ylabel("fraction of runs")
         ax.grid(True, alpha=0.3)
-        if m in ("chattering_n_s", "energy_n2_s", "max_error_m", "rmse_m", "rmse_converged_m"):
-            ax.set_xscale("log")
+        _log_if_positive(ax.set_xscale, m, [a.values[m][a.flew] for a in arms])
     for ax in axes.ravel()[len(metrics):]:
         ax.axis("off")
-    axes.ravel()[0].legend(fontsize=7)
+    if axes.ravel()[0].get_legend_handles_labels()[0]:
+        axes.ravel()[0].legend(fontsize=7)
     fig.suptitle("CDF per metric (a curve below 1 at the right: the rest failed or never converged)")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
@@ -209,8 +218,7 @@ def plot_metric_vs_factors(arms: Sequence[ArmTable], metric: str, sampled: Seque
         ax.set_xlabel(f"{f} ({FACTORS[f].unit})" if FACTORS[f].unit else f, fontsize=8)
         ax.set_ylabel(metric, fontsize=8)
         ax.grid(True, alpha=0.3)
-        if metric in ("chattering_n_s", "energy_n2_s", "max_error_m", "rmse_m", "rmse_converged_m"):
-            ax.set_yscale("log")
+        _log_if_positive(ax.set_yscale, metric, [a.values[metric][a.flew] for a in arms])
     for ax in axes.ravel()[len(sampled):]:
         ax.axis("off")
     axes.ravel()[0].legend(fontsize=6, markerscale=3)

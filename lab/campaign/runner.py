@@ -138,16 +138,18 @@ def _mission(spec: CampaignSpec) -> Mission:
 
 def make_plan(spec: CampaignSpec) -> CampaignPlan:
     """Resolve arms and mission; :class:`ConfigError` for a bad arm param or mission file. Each
-    arm's configs are also built with every factor at its lower and upper bound, so a range that
-    makes an invalid config is refused here, not in a worker."""
+    arm is also flown for one step with every factor at its lower and at its upper bound, so a
+    range or a parameter that makes an invalid run is refused here, not in every worker."""
     plan = CampaignPlan(spec.settings, tuple(_arm_plan(spec, i) for i in range(len(spec.arms))),
                         tuple(f.name for f in spec.factors), _mission(spec))
     for arm in plan.arms:
         for corner in ((f.lo for f in spec.factors), (f.hi for f in spec.factors)):
             try:
-                flown_configs(arm, plan.factor_names, tuple(corner), 0)
-            except ConfigError as exc:
-                raise ConfigError(f"factors: arm {arm.name}: {exc}") from None
+                sitl, ap, _ = flown_configs(arm, plan.factor_names, tuple(corner), 0)
+                run_inprocess(sitl, ap, plan.mission, 0.0)
+            except Exception as exc:  # whatever a run would raise, said once with the arm's name
+                raise ConfigError(f"arm {arm.name}: factors at their bounds or params give an invalid run: "
+                                  f"{exc}") from None
     return plan
 
 
@@ -184,10 +186,12 @@ def flown_configs(arm: ArmPlan, names: Sequence[str], values: Sequence[float], s
     dist = dataclasses.replace(dist, amplitude_n=f.get("disturbance_n", dist.amplitude_n),
                                hold_s=f.get("disturbance_hold_s", dist.hold_s), seed=seed)
     pa_per_m = sen.pa_per_m
-    rate_hz = sen.rate_hz
+    rate_hz, control_hz = sen.rate_hz, ap.control_rate_hz
     if "sensor_rate_hz" in f:
-        fastest = math.ceil(plant.physics_rate_hz / ap.control_rate_hz - 1e-9)
-        rate_hz = plant.physics_rate_hz / max(fastest, round(plant.physics_rate_hz / f["sensor_rate_hz"]))
+        # In lockstep the autopilot steps once per HIL_SENSOR: the sample rate is the control rate
+        # (the stack and this path then fly the same steps; --stack replays check it).
+        rate_hz = plant.physics_rate_hz / max(1, round(plant.physics_rate_hz / f["sensor_rate_hz"]))
+        control_hz = rate_hz
     delay_s = round(f.get("sensor_delay_s", sen.delay_s) * rate_hz) / rate_hz
     faults = sen.faults
     spike_rate = f.get("spike_rate", 0.0)
@@ -210,7 +214,7 @@ def flown_configs(arm: ArmPlan, names: Sequence[str], values: Sequence[float], s
     sitl = dataclasses.replace(s, plant=plant, disturbance=dist, thruster=thr, sensor=sen,
                                initial_depth_m=f.get("initial_depth_m", s.initial_depth_m),
                                initial_heave_rate_m_s=f.get("initial_rate_m_s", s.initial_heave_rate_m_s))
-    ap = evolve(ap, model=model, governor=gov)
+    ap = evolve(ap, model=model, governor=gov, control_rate_hz=control_hz)
     flown = dict(f)
     if "sensor_rate_hz" in f:
         flown["sensor_rate_hz"] = rate_hz
@@ -255,7 +259,7 @@ def classify(record: RunRecord, values: Mapping[str, float], settings: CampaignS
     big = after & (np.abs(record.error_m) > settings.divergence_m)
     if big.any():
         k = int(np.argmax(big))
-        return Status.DIVERGED, (f"|error| {abs(record.error_m[k]):.2f} m > {settings.divergence_m:g} m "
+        return Status.DIVERGED, (f"|error| {abs(record.error_m[k]):.4g} m > {settings.divergence_m:g} m "
                                  f"at t = {t[k]:.2f} s")
     if not math.isfinite(values["t_converge_s"]):
         return Status.NOT_CONVERGED, f"|error| not inside {settings.convergence_band_m:g} m at the end"

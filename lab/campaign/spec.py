@@ -80,7 +80,7 @@ FACTORS: dict[str, FactorDef] = {f.name: f for f in (
     FactorDef("noise_m", "m", 0.0, 1.0, "pressure sensor noise sigma (m of water)"),
     FactorDef("sensor_delay_s", "s", 0.0, 10.0, "sensor transport delay (whole sample periods)"),
     FactorDef("sensor_rate_hz", "Hz", 1.0, 1000.0,
-              "sample rate, snapped to physics_rate / n, at most the control rate"),
+              "sample rate, snapped to physics_rate / n; also the control rate (lockstep steps once a sample)"),
     FactorDef("bias_drift_m_sqrt_s", "m/sqrt(s)", 0.0, 1.0, "random-walk bias intensity (m of water)"),
     FactorDef("spike_rate", "", 0.0, 1.0, "probability of an outlier per sample"),
     FactorDef("spike_m", "m", 0.0, 100.0, "outlier size (m of water; default 0.5)"),
@@ -143,7 +143,8 @@ class CampaignSettings:
     (with noise, a run that enters the band in its last steps by chance has not converged);
     default 5 s, or a quarter of ``duration_s`` if less."""
     transient_s: float = 20.0
-    """RMSE and max error are taken over t >= transient_s (the paper's 20 s)."""
+    """RMSE and max error are taken over t >= transient_s (the paper's 20 s; default 20 s, or a
+    third of ``duration_s`` if less)."""
     divergence_m: float = 5.0
     """A run whose |error| exceeds this after ``transient_s`` is recorded as diverged (m)."""
     worst_runs: int = 3
@@ -180,7 +181,8 @@ class CampaignSettings:
             convergence_band_m=_number(table.get("convergence_band_m", 0.02), "campaign.convergence_band_m"),
             convergence_hold_s=_number(table.get("convergence_hold_s", min(5.0, 0.25 * _number(
                 table.get("duration_s", 60.0), "campaign.duration_s"))), "campaign.convergence_hold_s"),
-            transient_s=_number(table.get("transient_s", 20.0), "campaign.transient_s"),
+            transient_s=_number(table.get("transient_s", min(20.0, _number(
+                table.get("duration_s", 60.0), "campaign.duration_s") / 3.0)), "campaign.transient_s"),
             divergence_m=_number(table.get("divergence_m", 5.0), "campaign.divergence_m"),
             worst_runs=_integer(table.get("worst_runs", 3), "campaign.worst_runs", 0, 100),
             batch_size=_integer(table.get("batch_size", 0), "campaign.batch_size", 0, 100_000),
@@ -270,8 +272,16 @@ class CampaignSpec:
 
     @property
     def fingerprint(self) -> str:
-        """SHA-256 of the SPEC text: a resumed campaign must have the same."""
-        return hashlib.sha256(self.text.encode()).hexdigest()
+        """SHA-256 of the SPEC text and of the mission file it names: a resumed campaign must have
+        the same (a changed mission would mix two missions in one table)."""
+        digest = hashlib.sha256(self.text.encode())
+        path = self.mission_path
+        if path is not None:
+            try:
+                digest.update(b"\0mission\0" + path.read_bytes())
+            except OSError as exc:
+                raise ConfigError(f"campaign.mission: {path}: {exc.strerror}") from None
+        return digest.hexdigest()
 
     @property
     def sampled(self) -> tuple[FactorRange, ...]:

@@ -54,9 +54,26 @@ class CampaignStore:
         self.spec = spec
         self.schema = schema([f.name for f in spec.factors])
         self._count = 0
+        self.damaged: list[tuple[Path, str]] = []
+        """Parts the last :meth:`read_parts` skipped, with why."""
+
+    def check(self, *, resume: bool) -> None:
+        """Refuse (ConfigError) what :meth:`open` would refuse, writing nothing."""
+        self._validate(resume=resume)
 
     def open(self, *, resume: bool) -> None:
         """Create DIR for a new campaign, or check it holds this SPEC when resuming."""
+        self._validate(resume=resume)
+        spec_file = self.dir / SPEC_NAME
+        (self.dir / PARTS).mkdir(parents=True, exist_ok=True)
+        if not spec_file.exists():
+            tmp = spec_file.with_suffix(".tmp")
+            tmp.write_text(self.spec.text)
+            os.replace(tmp, spec_file)
+            (self.dir / META_NAME).write_text(json.dumps({"spec_dir": str(self.spec.base_dir),
+                                                          "fingerprint": self.spec.fingerprint}) + "\n")
+
+    def _validate(self, *, resume: bool) -> None:
         spec_file = self.dir / SPEC_NAME
         if spec_file.exists():
             if not resume:
@@ -65,15 +82,16 @@ class CampaignStore:
             if spec_file.read_text() != self.spec.text:
                 raise ConfigError(f"{self.dir}: its {SPEC_NAME} differs from this SPEC; --resume needs the "
                                   "same SPEC (start a new --out for a changed one)")
-        elif self.dir.exists() and any(self.dir.iterdir()):
+            meta = self.dir / META_NAME
+            try:
+                stored = json.loads(meta.read_text()).get("fingerprint") if meta.is_file() else None
+            except (OSError, ValueError, AttributeError):
+                raise ConfigError(f"{meta}: unreadable; --resume cannot check the mission file") from None
+            if stored is not None and stored != self.spec.fingerprint:
+                raise ConfigError(f"{self.dir}: the mission file {self.spec.settings.mission} changed since "
+                                  "the campaign started; --resume needs the same (start a new --out)")
+        elif self.dir.exists() and (not self.dir.is_dir() or any(self.dir.iterdir())):
             raise ConfigError(f"{self.dir} exists and is not a campaign directory")
-        (self.dir / PARTS).mkdir(parents=True, exist_ok=True)
-        if not spec_file.exists():
-            tmp = spec_file.with_suffix(".tmp")
-            tmp.write_text(self.spec.text)
-            os.replace(tmp, spec_file)
-            (self.dir / META_NAME).write_text(json.dumps({"spec_dir": str(self.spec.base_dir),
-                                                          "fingerprint": self.spec.fingerprint}) + "\n")
 
     def write_part(self, rows: Sequence[Mapping[str, Any]]) -> Path:
         """Store finished rows as one part (atomic)."""
@@ -86,12 +104,41 @@ class CampaignStore:
         os.replace(tmp, path)
         return path
 
+    def _read_part(self, path: Path) -> pa.Table | None:
+        """A part's rows, or None (and the path in :attr:`damaged`) if it is not a whole part of
+        this campaign: unreadable, another schema, or rows without identity."""
+        try:
+            table = pq.read_table(path)
+            if table.schema.remove_metadata() != self.schema:
+                raise ValueError("columns differ from this campaign's")
+            for key in ("run_id", "arm", "sample", "seed", "status"):
+                if table[key].null_count:
+                    raise ValueError(f"null {key}")
+            return table
+        except (OSError, ValueError, pa.ArrowException) as exc:
+            self.damaged.append((path, str(exc).splitlines()[0][:120]))
+            return None
+
+    def set_aside_damaged(self) -> list[tuple[Path, str]]:
+        """Rename the damaged parts found by the last read to ``*.damaged`` (their runs are then
+        missing, and flown again by --resume); return them with the reason."""
+        out = []
+        for path, why in self.damaged:
+            if path.exists():
+                os.replace(path, path.with_name(path.name + ".damaged"))
+                out.append((path, why))
+        self.damaged = []
+        return out
+
     def read_parts(self) -> pa.Table:
-        """Every stored row (duplicates of an (arm, sample) kept once)."""
+        """Every stored row of the whole parts (duplicates of an (arm, sample) kept once); parts
+        that are not whole are skipped and listed in :attr:`damaged`."""
+        self.damaged = []
         files = sorted((self.dir / PARTS).glob("part-*.parquet"))
-        if not files:
+        tables = [t for t in (self._read_part(f) for f in files) if t is not None]
+        if not tables:
             return self.schema.empty_table()
-        table = pa.concat_tables([pq.read_table(f, schema=self.schema) for f in files])
+        table = pa.concat_tables(tables)
         keys = [f"{a}\0{s}" for a, s in zip(table["arm"].to_pylist(), table["sample"].to_pylist(), strict=True)]
         _, first = np.unique(np.array(keys, dtype=object), return_index=True)
         return table.take(pa.array(np.sort(first)))
