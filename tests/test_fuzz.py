@@ -163,7 +163,8 @@ def test_invalid_mission_requests(kind: str, target: tuple[int, int], mission_ty
         assume(wrong or mission_type != 0 or number > MAX_ITEMS)
         msg = h.gcs.mission_count_encode(*target, number, mission_type)
     elif kind == "clear":
-        assume(wrong or mission_type != 0)
+        # MAV_MISSION_TYPE_ALL (255) to us clears the mission, as MAVSDK and QGC mean it (issue 11).
+        assume(wrong or mission_type not in (0, mavlink.MAV_MISSION_TYPE_ALL))
         msg = h.gcs.mission_clear_all_encode(*target, mission_type)
     else:
         assume(wrong or number == 0 or number >= n_items)
