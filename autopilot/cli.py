@@ -19,7 +19,7 @@ from autopilot.supervisor import Mission, Mode
 from autopilot.telemetry import TelemetryRates
 from depthpilot.config import ConfigError, evolve
 from depthpilot.link import LinkError
-from depthpilot.presets import PRESETS, config_document
+from depthpilot.presets import PRESETS, config_document, presets_help
 from depthpilot.process import fail, on_termination
 from depthpilot.signing import SigningKeyError, load_key
 from depthpilot.wire import AUTOPILOT_SIM_URL_DEFAULT, VEHICLE_SYSID_DEFAULT, ZENOH_LISTEN_DEFAULT
@@ -33,7 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description="Depth autopilot over MAVLink (controllers: "
                                 + ", ".join(c.name for c in CONTROLLERS) + ").")
     p.add_argument("--config", type=Path, help="TOML file; its [autopilot] table is used")
-    p.add_argument("--preset", choices=PRESETS, help="start from a shipped preset")
+    p.add_argument("--preset", choices=PRESETS, help=presets_help("start from a shipped preset: "))
     p.add_argument("--sim", default=AUTOPILOT_SIM_URL_DEFAULT,
                    help=f"simulator link, mavutil string (default {AUTOPILOT_SIM_URL_DEFAULT})")
     p.add_argument("--gcs", help="plain MAVLink ground-station endpoint, e.g. udpout:127.0.0.1:14550")

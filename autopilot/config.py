@@ -93,3 +93,25 @@ else:
 def autopilot_config_from_toml(doc: Mapping[str, Any]) -> AutopilotConfig:
     """Build from a parsed TOML document (its ``[autopilot]`` table; other tables are ignored)."""
     return from_mapping(AutopilotConfig, doc.get("autopilot", {}), "autopilot")
+
+
+def controller_label(config: AutopilotConfig) -> str:
+    """What the configured controller does in operation, for tables, plots and CLI output.
+
+    The kind's name in upper case, then the layers the config switches on (docs/tuned.md): a
+    reference governor ("governed": the controller tracks a thrust-bounded plan), observer
+    compensation of the mismatch estimate ("compensated, kappa"), a low-pass on the feedback
+    ("low-passed, tau"). E.g. ``ASMC`` or ``SMC governed, compensated 0.62, low-passed 0.54 s``.
+    """
+    kind = config.controller.value
+    section = getattr(config, kind, None)
+    layers = []
+    if config.governor.enabled:
+        layers.append(f"governed {config.governor.thrust_budget_n:g} N")
+    kappa = float(getattr(section, "disturbance_compensation", 0.0))
+    if kappa > 0.0:
+        layers.append(f"compensated {kappa:.3g}")
+    tau = float(getattr(section, "feedback_lowpass_s", 0.0))
+    if tau > 0.0:
+        layers.append(f"low-passed {tau:.3g} s")
+    return kind.upper() + (" " + ", ".join(layers) if layers else "")

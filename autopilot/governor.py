@@ -9,7 +9,7 @@ reaches the path along an exponential (sliding-surface) tail. The governor inste
 
 steering it onto z_d with a square-root braking law on eps = r - z_d (docs/tuned.md, eq. G1-G3):
 
-    v_t = z_d' - sqrtctl(eps)                                                       (G1)
+    v_t = clip(z_d' - sqrtctl(eps), -v_up, v_down)                                  (G1)
           sqrtctl(x) = k x                                   |x| <= x_l = a_b / k^2
                      = sgn(x) sqrt(2 a_b (|x| - x_l / 2))    otherwise (C1-continuous)
     a_r = z_d'' + k_v (v_t - r')                                                    (G2)
@@ -35,6 +35,14 @@ cannot follow the plan, e.g. under mismatch), the supervisor calls :meth:`replan
 estimate, and the plan restarts from the vehicle's estimated state (r, r' := z^, z^'), so the
 braking point is decided from where the vehicle really is.
 
+Limits: v_up, v_down are the trajectory limits' ascent and descent rates
+(``[autopilot.trajectory]``, the same that shape every mission's setpoints), and a_r is clipped
+so that r' one period later stays within them (G2'): a plan that starts within them never climbs
+or descends faster than a mission may (periods assumed constant; tests/test_tuned.py). A replan
+from a vehicle already faster than a limit is slowed by the rate loop (G2), not braked at once.
+The plan's acceleration is bounded by its thrust budget, (U_gov + c^ r'^2) / m^, not by
+``max_accel_m_s2``: that limit shapes the setpoint blends only (docs/tuned.md).
+
 Time is injected (``dt_s``); no I/O, no clock.
 """
 
@@ -44,6 +52,7 @@ import math
 from dataclasses import dataclass
 
 from autopilot.control.base import ModelParams, clip
+from autopilot.trajectory import TrajectoryLimits
 from autopilot.types import Reference, StateEstimate
 from depthpilot.config import require
 
@@ -82,13 +91,15 @@ def sqrt_controller(error: float, gain_per_s: float, accel_m_s2: float) -> float
 class ReferenceGovernor:
     """The virtual vehicle of eqs. (G1)-(G3); see the module docstring."""
 
-    def __init__(self, params: GovernorParams, model: ModelParams) -> None:
+    def __init__(self, params: GovernorParams, model: ModelParams,
+                 limits: TrajectoryLimits | None = None) -> None:
         # Only a running governor needs its budget under the thrust limit (AutopilotConfig checks
         # the same rule): a disabled one may hold any budget (found by the fuzzer, docs/fuzzing.md).
         require(not params.enabled or params.thrust_budget_n <= model.thrust_limit_n,
                 "governor thrust_budget_n must be <= model.thrust_limit_n")
         self.params = params
         self.model = model
+        self.limits = limits if limits is not None else TrajectoryLimits()
         self.reset()
 
     def reset(self) -> None:
@@ -130,7 +141,14 @@ class ReferenceGovernor:
         self._last_ref_accel_m_s2 = reference.accel_m_s2
         eps = self.depth_m - reference.depth_m
         v_t = reference.rate_m_s - sqrt_controller(eps, p.gain_per_s, p.brake_accel_m_s2)  # (G1)
+        v_t = min(max(v_t, -self.limits.max_ascent_rate_m_s), self.limits.max_descent_rate_m_s)
         a_r = accel_ff + p.rate_gain_per_s * (v_t - self.rate_m_s)  # (G2)
+        if dt_s > 0.0:  # the rate limits bind on r' itself: no overshoot from the feed-forward (G2')
+            # Never accelerate past a limit; a plan already beyond one (a replan from a faster
+            # vehicle) is brought back by the rate loop (G2), not by a one-period brake.
+            lo = min((-self.limits.max_ascent_rate_m_s - self.rate_m_s) / dt_s, 0.0)
+            hi = max((self.limits.max_descent_rate_m_s - self.rate_m_s) / dt_s, 0.0)
+            a_r = min(max(a_r, lo), hi)
         drag = self._drag_n(self.rate_m_s)
         self.thrust_n = clip(m.mass_kg * a_r + drag, p.thrust_budget_n)  # (G3)
         self.accel_m_s2 = (self.thrust_n - drag) / m.mass_kg

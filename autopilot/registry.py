@@ -46,7 +46,9 @@ from autopilot.estimator import (
     EstimatorParams,
     ExtendedStateObserver,
     FiniteDifferenceEstimator,
+    InputKalmanEstimator,
     KalmanDepthEstimator,
+    KalmanInputParams,
 )
 from depthpilot.config import ConfigError
 from depthpilot.debug_arrays import INTERNAL_SLOTS
@@ -112,6 +114,9 @@ ESTIMATORS: tuple[EstimatorSpec, ...] = (
     EstimatorSpec(name="eso", summary="extended state observer driven by the commanded thrust",
                   build=lambda p, s, m: ExtendedStateObserver(p, s, m), section=EsoParams,
                   param_prefix="ESO"),
+    EstimatorSpec(name="kalman_input", summary="Kalman filter on [z, z', d] with the commanded thrust as input "
+                  "(B u) and a disturbance state, gated", build=lambda p, s, m: InputKalmanEstimator(p, s, m),
+                  section=KalmanInputParams, param_prefix="KFU"),
 )
 """Every estimator; a kind's code (EST_TYPE, telemetry) is its position here."""
 

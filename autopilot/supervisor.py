@@ -171,7 +171,7 @@ class DepthAutopilot:
         self.failsafe = Failsafe.NONE
         self._estimator = make_estimator(config.estimator, config.model)
         self._controller = make_controller(config.controller, config)
-        self._governor = ReferenceGovernor(config.governor, config.model)
+        self._governor = ReferenceGovernor(config.governor, config.model, config.trajectory)
         self._trajectory: DepthTrajectory | None = None
         self._pending: list[Command] = []
         self._events: list[Event] = []
@@ -324,8 +324,8 @@ class DepthAutopilot:
         if (config.controller, config.model, controller_section(config)) != (
                 old.controller, old.model, controller_section(old)):
             self._controller = make_controller(config.controller, config)
-        if config.governor != old.governor or config.model != old.model:
-            self._governor = ReferenceGovernor(config.governor, config.model)
+        if (config.governor, config.model, config.trajectory) != (old.governor, old.model, old.trajectory):
+            self._governor = ReferenceGovernor(config.governor, config.model, config.trajectory)
 
     def _track_mission(self, time_s: float) -> None:
         """MISSION_ITEM_REACHED / MISSION_CURRENT bookkeeping and the 'mission complete' event."""

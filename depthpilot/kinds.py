@@ -25,7 +25,8 @@ class Internal:
 
     ``role`` says what kind of quantity it is for analysis: ``surface`` (a sliding variable),
     ``surface_rate``, ``gain``, ``adaptive`` (an adapted estimate), ``integrator``, ``error``,
-    ``target``, or ``term`` (a component of the thrust, N).
+    ``target``, ``term`` (a component of the thrust, N), or ``boundary`` (a sliding variable over
+    its boundary layer: beyond +-1 a sliding-mode law switches, inside it is linear).
     """
 
     name: str

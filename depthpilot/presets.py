@@ -8,7 +8,20 @@ from typing import Any
 
 from depthpilot.config import ConfigError, load_toml
 
-PRESETS = ("paper", "tuned")
+PRESETS = ("paper", "paper-spread", "tuned")
+
+PRESET_SUMMARIES = {
+    "paper": "the paper's settings; ASMC mu_1 = 3.7 from its 5 N start quote (docs/paper-reproduction.md)",
+    "paper-spread": "the paper's settings, ASMC mu_1 = 1.98 from the spread of its two start quotes",
+    "tuned": "governed, compensated SMC/ASMC: one linear PD law on a 14.6 N reference plan, ESO "
+             "compensation, low-passed feedback, 15 N cap; neither slides nor adapts (docs/tuned.md)",
+}
+"""What each preset flies, one line (CLI help)."""
+
+
+def presets_help(prefix: str = "") -> str:
+    """``--preset`` help text: ``prefix`` then each preset's summary."""
+    return prefix + "; ".join(f"{name}: {PRESET_SUMMARIES[name]}" for name in PRESETS)
 
 
 def preset_document(name: str) -> dict[str, Any]:

@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from depthpilot import kinds
 from depthpilot.debug_arrays import SIM_TRUTH
 from depthpilot.wire import usec_to_s
 from ground import metrics as m
@@ -56,8 +57,9 @@ CORE_COLUMNS = (
     "settle_worst_s", "settle_mean_s", "unsettled_changes", "overshoot_worst_m", "overshoot_mean_m",
     "thrust_source", "thrust_peak_n", "thrust_mean_abs_n", "thrust_impulse_n_s", "thrust_effort_n2_s",
     "chattering_n_per_s", "hf_cutoff_hz", "thrust_hf_share",
-    "est_depth_rmse_m", "est_rate_rmse_m_s", "est_accel_rmse_m_s2", "nees_mean", "nees_states",
-    "controllers", "failsafe_time_s",
+    "est_depth_rmse_m", "est_rate_rmse_m_s", "est_accel_rmse_m_s2",
+    "nes_depth", "nes_rate", "nes_accel", "nes_diag_sum", "nes_states",
+    "controllers", "switching_share", "adaptive_range", "failsafe_time_s",
     "mission_items_reached", "mission_seq", "mission_sim_time_s", "mission_wall_time_s",
     "link_duration_s", "frames_total", "frames_lost",
 )
@@ -120,8 +122,19 @@ class FlightReport:
     est_depth_rmse_m: float
     est_rate_rmse_m_s: float
     est_accel_rmse_m_s2: float
-    nees_mean: float
-    nees_states: int
+    nes: tuple[float, float, float]
+    """Mean normalized squared error e_i^2 / P_ii of depth, rate and acceleration (1 for a
+    consistent filter; each sample chi-square with 1 dof). NaN where no variance was logged."""
+    nes_diag_sum: float
+    """Sum of :attr:`nes` over the states that have one (expected value ``nes_states``). Not a
+    NEES: the log carries only the covariance's diagonal, so chi-square(n) bounds do not apply."""
+    nes_states: int
+    switching_share: float
+    """Share of the flying time with a sliding-mode law outside its boundary layer (|s| > phi:
+    the law switches), over the controllers that have one; NaN if none was flown."""
+    adaptive_range: float
+    """Largest range (max - min) of an adapted estimate (theta_i of the ASMC) over the log; NaN if
+    no adaptive controller was flown. 0: the 'adaptive' controller never adapted."""
     internals: Mapping[str, Mapping[str, GainStats]]
     """Controller kind -> internal name -> statistics, for every kind flown in the log."""
     failsafe_time_s: float
@@ -161,10 +174,13 @@ class FlightReport:
             "thrust_effort_n2_s": self.thrust_effort_n2_s, "chattering_n_per_s": self.chattering_n_per_s,
             "hf_cutoff_hz": self.hf_cutoff_hz, "thrust_hf_share": self.thrust_hf_share,
             "est_depth_rmse_m": self.est_depth_rmse_m, "est_rate_rmse_m_s": self.est_rate_rmse_m_s,
-            "est_accel_rmse_m_s2": self.est_accel_rmse_m_s2, "nees_mean": self.nees_mean,
-            "nees_states": self.nees_states,
+            "est_accel_rmse_m_s2": self.est_accel_rmse_m_s2,
+            "nes_depth": self.nes[0], "nes_rate": self.nes[1], "nes_accel": self.nes[2],
+            "nes_diag_sum": self.nes_diag_sum, "nes_states": self.nes_states,
         }
         row["controllers"] = ";".join(self.internals)
+        row["switching_share"] = self.switching_share
+        row["adaptive_range"] = self.adaptive_range
         row.update({
             "failsafe_time_s": self.failsafe_time_s,
             "mission_items_reached": len(self.mission),
@@ -245,6 +261,36 @@ def _time_where(time_s: np.ndarray, flag: np.ndarray) -> float:
     return float(np.sum(np.diff(time_s)[on]))
 
 
+def operating_regime(named: Mapping[str, Mapping[str, np.ndarray]], time_s: np.ndarray,
+                     flying: np.ndarray) -> tuple[float, float]:
+    """(switching share, adaptive range) of a log from its internals' roles (``boundary``,
+    ``adaptive``): the share of the flying time (s/s) with |s/phi| > 1, over the kinds that have a
+    boundary layer, and the largest max - min of an adapted estimate; NaN where no kind has one.
+    ``named``: kind -> internal -> column (:func:`ground.logread.named_internals`), rows in time
+    order like ``time_s`` (s) and the ``flying`` mask."""
+    on_time = outside = 0.0
+    ranges: list[float] = []
+    dt = np.append(np.diff(time_s), 0.0) if time_s.size else time_s
+    for kind, cols in named.items():
+        info = next((k for k in kinds.controllers() if k.name == kind), None)
+        if info is None:
+            continue
+        for internal in info.internals:
+            col = cols.get(internal.name)
+            if col is None:
+                continue
+            col = np.asarray(col, dtype=float)
+            if col.size != time_s.size:
+                continue
+            ok = flying & np.isfinite(col)
+            if internal.role == "boundary" and ok.any():
+                on_time += float(dt[ok].sum())
+                outside += float(dt[ok & (np.abs(np.where(ok, col, 0.0)) > 1.0)].sum())
+            elif internal.role == "adaptive" and ok.any():
+                ranges.append(float(col[ok].max() - col[ok].min()))
+    return (outside / on_time if on_time > 0 else math.nan), (max(ranges) if ranges else math.nan)
+
+
 def analyze_flight(streams: Mapping[str, Mapping[str, np.ndarray]], *, name: str,
                    counts: Mapping[str, int] | None = None, lost_frames: int = 0,
                    duration_s: float | None = None, warnings: Sequence[str] = (),
@@ -319,7 +365,11 @@ def analyze_flight(streams: Mapping[str, Mapping[str, np.ndarray]], *, name: str
                         c("accel_est_m_s2") - truth["heave_accel_m_s2"]], axis=1)[flying]
     variances = np.stack([c(v) for v in VARIANCE_FIELDS], axis=1)[flying]
     states = [i for i in range(3) if np.isfinite(variances[:, i]).any() and np.isfinite(est_err[:, i]).any()]
-    nees_mean = m.mean_nees(est_err[:, states], variances[:, states]) if states else math.nan
+    nes = tuple(m.mean_nees(est_err[:, [i]], variances[:, [i]]) if i in states else math.nan
+                for i in range(3))
+    named = {kind: {name: np.asarray(col, dtype=float)[order] for name, col in cols.items()}
+             for kind, cols in (named_internals(ctrl) if ctrl is not None else {}).items()}
+    switching, adaptive = operating_regime(named, time_s, flying)
 
     mission = _mission(streams.get("MISSION_ITEM_REACHED"), c("wall_time_s") if ctrl is not None
                        and "wall_time_s" in ctrl else None, time_s)
@@ -339,9 +389,11 @@ def analyze_flight(streams: Mapping[str, Mapping[str, np.ndarray]], *, name: str
         chattering_n_per_s=m.total_variation_per_s(tu, u) if tu.size >= 2 else math.nan,
         hf_cutoff_hz=hf_cutoff_hz, thrust_hf_share=m.high_frequency_power_share(tu, u, hf_cutoff_hz),
         est_depth_rmse_m=m.nan_rmse(est_err[:, 0]), est_rate_rmse_m_s=m.nan_rmse(est_err[:, 1]),
-        est_accel_rmse_m_s2=m.nan_rmse(est_err[:, 2]), nees_mean=nees_mean, nees_states=len(states),
-        internals={kind: {name: _gain_stats(col[order]) for name, col in named.items()}
-                   for kind, named in (named_internals(ctrl) if ctrl is not None else {}).items()},
+        est_accel_rmse_m_s2=m.nan_rmse(est_err[:, 2]), nes=(nes[0], nes[1], nes[2]),
+        nes_diag_sum=float(sum(nes[i] for i in states)) if states else math.nan, nes_states=len(states),
+        switching_share=switching, adaptive_range=adaptive,
+        internals={kind: {name: _gain_stats(col) for name, col in cols.items()}
+                   for kind, cols in named.items()},
         failsafe_time_s=_time_where(time_s, c("failsafe")) if n_ctrl else math.nan,
         mission=mission, frames=frames, rates_hz=rates, frames_lost=int(lost_frames),
         link_duration_s=float(link_s) if link_s is not None else math.nan, warnings=tuple(notes))

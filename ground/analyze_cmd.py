@@ -69,7 +69,8 @@ def analyze_logs(paths: list[Path], *, hf_cutoff_hz: float = 1.0, show_progress:
 KEY_ROWS = ("error_source", "samples", "sim_duration_s", "rmse_m", "iae_m_s", "ise_m2_s", "max_abs_error_m",
             "setpoint_changes", "settle_worst_s", "settle_mean_s", "overshoot_worst_m", "thrust_peak_n",
             "thrust_mean_abs_n", "thrust_impulse_n_s", "thrust_effort_n2_s", "chattering_n_per_s",
-            "thrust_hf_share", "est_depth_rmse_m", "est_rate_rmse_m_s", "nees_mean", "controllers",
+            "thrust_hf_share", "est_depth_rmse_m", "est_rate_rmse_m_s", "nes_depth", "nes_rate", "controllers",
+            "switching_share", "adaptive_range",
             "mission_items_reached", "failsafe_time_s", "frames_total", "frames_lost", "link_duration_s")
 """Rows of the default table; every controller internal's ``_max`` row follows ``controllers``."""
 

@@ -239,10 +239,12 @@ def high_frequency_power_share(time_s: np.ndarray, signal: np.ndarray, cutoff_hz
 
 
 def nees(errors: np.ndarray, variances: np.ndarray) -> np.ndarray:
-    """Per-sample normalized estimation error squared, sum_i e_i^2 / var_i (dimensionless).
+    """Per-sample sum of normalized squared errors, sum_i e_i^2 / var_i (dimensionless).
 
     ``errors`` and ``variances`` (diagonal of the covariance) are (N, n); NaN for a sample whose
-    error or any variance is missing, non-finite or <= 0. Expected value n for a consistent filter.
+    error or any variance is missing, non-finite or <= 0. Expected value n for a consistent filter;
+    with n = 1 each sample is chi-square(1). For n > 1 it is the NEES only if the covariance is
+    diagonal: with correlated states (any Kalman filter's) the chi-square(n) bounds do not apply.
     """
     e = np.atleast_2d(np.asarray(errors, dtype=float))
     v = np.atleast_2d(np.asarray(variances, dtype=float))

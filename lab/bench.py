@@ -214,7 +214,7 @@ def run_inprocess_profile(preset_name: str = "paper", scenario: str = "fig10",
                 trajectory_of.sample(t)
 
     def governed() -> list[Reference]:
-        gov = ReferenceGovernor(ap.governor, ap.model)
+        gov = ReferenceGovernor(ap.governor, ap.model, ap.trajectory)
         out = []
         for dt_s, s in flown:
             assert s.estimate is not None and s.reference is not None and s.output is not None

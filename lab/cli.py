@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from depthpilot import kinds
-from depthpilot.presets import PRESETS
+from depthpilot.presets import PRESETS, presets_help
 
 
 def _paper(args: argparse.Namespace) -> int:
@@ -36,11 +36,13 @@ def _paper(args: argparse.Namespace) -> int:
                       progress=lambda s: progress.advance(task))
     how = "in process" if args.fast else "through the stack"
     table = Table(title=f"paper scenarios ({how}), preset {args.preset} -> {out / 'metrics.csv'}")
-    for col in METRICS_COLUMNS:
+    shown = [c for c in METRICS_COLUMNS if c != "variant"]
+    for col in shown:
         table.add_column(col, justify="right")
     for row in rows:
-        table.add_row(*(f"{row[c]:.4g}" if isinstance(row[c], float) else str(row[c])
-                        for c in METRICS_COLUMNS))
+        table.add_row(*(f"{row[c]:.4g}" if isinstance(row[c], float) else str(row[c]) for c in shown))
+    variants = sorted({(row["controller"], row["variant"]) for row in rows})
+    table.caption = "; ".join(f"{kind}: {variant}" for kind, variant in variants)
     Console().print(table)
     return 0
 
@@ -72,7 +74,14 @@ def _demo(args: argparse.Namespace) -> int:
     result = run_demo(Path(args.out), preset=args.preset, controller=args.controller,
                       mission=Path(args.mission) if args.mission else None,
                       progress=lambda text: console.print(f"[dim]demo:[/dim] {text}"))
-    table = Table(title=f"demo flight ({args.controller}, preset {args.preset})")
+    import dataclasses
+
+    from autopilot.config import controller_label
+    from autopilot.registry import ControllerKind
+    from lab.paper import load_preset
+
+    flown = dataclasses.replace(load_preset(args.preset).autopilot, controller=ControllerKind(args.controller))
+    table = Table(title=f"demo flight ({controller_label(flown)}, preset {args.preset})")
     table.add_column("metric")
     table.add_column("value", justify="right")
     for key, value in result.summary.items():
@@ -218,7 +227,7 @@ def register(sub: Any) -> None:
                    help="in process: plant and autopilot core wired directly (default: SITL, autopilot "
                         "and ground as processes in lockstep, each scenario logged to a tlog)")
     p.add_argument("--out", default="paper-out", help="output directory (default: paper-out)")
-    p.add_argument("--preset", default="paper", choices=PRESETS)
+    p.add_argument("--preset", default="paper", choices=PRESETS, help=presets_help())
     p.add_argument("--only", nargs="+", metavar="SCENARIO", help="run only these scenario ids (fig1 ... fig10)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.set_defaults(func=_paper)
@@ -228,7 +237,8 @@ def register(sub: Any) -> None:
     b.add_argument("--duration", type=float, default=60.0, help="simulated seconds of the lockstep run")
     b.add_argument("--realtime-s", type=float, default=10.0, help="seconds of the --speed 1 run")
     b.add_argument("--preset", default="paper", choices=PRESETS,
-                   help="settings of the flown stack (paper: ASMC + Kalman filter; tuned: + ESO)")
+                   help=presets_help("settings of the flown stack (the paper's ASMC + Kalman filter "
+                                     "by default). "))
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--steps", type=int, default=20_000, help="steps per step-cost sample")
     b.add_argument("--soak-s", type=float, default=0.0,
@@ -240,7 +250,8 @@ def register(sub: Any) -> None:
                         description="Start simulated vehicles until Ctrl-C: sysids 1..N, in real time by "
                                     "default, a Zenoh router for N > 1, a GCS endpoint per vehicle with --gcs.")
     sm.add_argument("--vehicles", type=int, default=1, help="how many (sysids 1..N; default 1)")
-    sm.add_argument("--preset", default="tuned", choices=PRESETS, help="vehicle and autopilot settings")
+    sm.add_argument("--preset", default="tuned", choices=PRESETS,
+                    help=presets_help("vehicle and autopilot settings (default tuned). "))
     sm.add_argument("--controller", choices=[k.name for k in kinds.controllers()],
                     help="depth controller (default: the preset's)")
     sm.add_argument("--speed", type=float, default=1.0,
@@ -261,7 +272,7 @@ def register(sub: Any) -> None:
     sm.set_defaults(func=_sim)
     d = sub.add_parser("demo", help="SITL + autopilot + ground: fly the demo mission, log, analyse")
     d.add_argument("--out", default="demo-out", help="output directory (default: demo-out)")
-    d.add_argument("--preset", default="tuned", choices=PRESETS)
+    d.add_argument("--preset", default="tuned", choices=PRESETS, help=presets_help("default tuned. "))
     d.add_argument("--controller", default="asmc", choices=[k.name for k in controllers],
                    help="; ".join(f"{k.name}: {k.summary}" for k in controllers))
     d.add_argument("--mission", help="mission file (TOML or QGC WPL) instead of the demo mission")

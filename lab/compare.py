@@ -20,6 +20,7 @@ from typing import Any
 from autopilot.params import ParamStore
 from autopilot.registry import CONTROLLERS, ControllerKind
 from autopilot.telemetry import TelemetryRates
+from depthpilot.presets import PRESETS
 from lab.paper import METRICS_COLUMNS, Preset, Scenario, load_preset, run_scenario, scenario_metrics
 
 STARTS = ((0.0, False), (1.0, False), (-1.0, False), (0.0, True), (-1.0, True))
@@ -60,7 +61,7 @@ def markdown(rows: Sequence[dict[str, Any]]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m lab.compare", description=__doc__.splitlines()[0])
-    parser.add_argument("--preset", default="paper", choices=("paper", "tuned"))
+    parser.add_argument("--preset", default="paper", choices=PRESETS)
     parser.add_argument("--controllers", nargs="+", choices=[c.name for c in CONTROLLERS])
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="override a parameter by its MAVLink name (repeatable)")

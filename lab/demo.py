@@ -8,6 +8,7 @@ Children are cleaned up on success, failure and Ctrl-C (the Stack context manage
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from importlib import resources
@@ -19,6 +20,7 @@ import numpy as np
 from depthpilot.dialect import mavlink
 from depthpilot.wire import ARM_PARAM, AUTOPILOT_COMPID, DISARM_PARAM, VEHICLE_SYSID_DEFAULT, Mode
 from depthpilot.zenoh_link import ground_options
+from ground.analysis import operating_regime
 from ground.logread import FlightLog, read_flight
 from ground.metrics import nan_rmse, total_variation_per_s
 from ground.recorder import BackgroundRecording
@@ -59,12 +61,19 @@ def flight_summary(flight: FlightLog) -> dict[str, float]:
     err = flight.truth["depth_m"][auto] - flight.ctrl["depth_ref_m"][auto]
     thrust = flight.ctrl["thrust_n"][auto]
     est_err = flight.ctrl["depth_est_m"][auto] - flight.truth["depth_m"][auto]
-    return {"duration_s": float(t[-1] - t[0]), "rmse_m": nan_rmse(err),
-            "max_abs_error_m": float(np.nanmax(np.abs(err))),
-            "peak_thrust_n": float(np.max(np.abs(thrust))),
-            "chattering_n_per_s": total_variation_per_s(t, thrust),
-            "estimator_rmse_m": nan_rmse(est_err),
-            "max_depth_m": float(np.nanmax(flight.truth["depth_m"][auto]))}
+    switching, adaptive = operating_regime(flight.internals, flight.time_s, auto)
+    out = {"duration_s": float(t[-1] - t[0]), "rmse_m": nan_rmse(err),
+           "max_abs_error_m": float(np.nanmax(np.abs(err))),
+           "peak_thrust_n": float(np.max(np.abs(thrust))),
+           "chattering_n_per_s": total_variation_per_s(t, thrust),
+           "estimator_rmse_m": nan_rmse(est_err),
+           "max_depth_m": float(np.nanmax(flight.truth["depth_m"][auto]))}
+    # How much the controller slides (SMC: time with |s| > phi) and adapts (ASMC: theta range).
+    if math.isfinite(switching):
+        out["switching_share"] = switching
+    if math.isfinite(adaptive):
+        out["adaptive_range"] = adaptive
+    return out
 
 
 def plot_flight(flight: FlightLog, path: Path, title: str) -> None:

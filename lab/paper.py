@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from autopilot.config import AutopilotConfig, autopilot_config_from_toml
+from autopilot.config import AutopilotConfig, autopilot_config_from_toml, controller_label
 from autopilot.registry import ControllerKind, EstimatorKind
 from autopilot.supervisor import Mission
 from depthpilot.config import ConfigError, evolve, from_mapping, require
@@ -26,7 +26,11 @@ from lab.inprocess import RunRecord, run_inprocess
 from sitl.config import SitlConfig, sitl_config_from_toml
 
 METRICS_COLUMNS = ("scenario", "controller", "z0_m", "noise", "thrust_t0_n", "peak_thrust_n",
-                   "t_converge_s", "rmse_after20_m", "chattering_n_per_s", "peak_gain")
+                   "t_converge_s", "rmse_after20_m", "chattering_n_per_s", "peak_gain",
+                   "switching_share", "theta_range", "variant")
+"""metrics.csv columns. ``switching_share``: time share with |s| > phi (the SMC switches; NaN for
+other controllers); ``theta_range``: max - min of the ASMC's adapted theta_i (NaN for others);
+``variant``: what the controller does in operation (:func:`autopilot.config.controller_label`)."""
 
 
 NONE, KALMAN = EstimatorKind("none"), EstimatorKind("kalman")
@@ -84,7 +88,7 @@ class Preset:
 
 
 def load_preset(name: str) -> Preset:
-    """Load ``paper`` or ``tuned`` from the package's presets."""
+    """Load a preset of :data:`depthpilot.presets.PRESETS` from the package."""
     return preset_from_toml(name, preset_document(name))
 
 
@@ -123,6 +127,11 @@ def scenario_metrics(preset: Preset, scenario: Scenario, record: RunRecord) -> d
     t, err, u = record.time_s, record.error_m, record.thrust_n
     gains = record.internals_with_role("gain")
     peak_gain = float(max(float(np.nanmax(g)) for g in gains.values())) if gains else math.nan
+    boundary = record.internals_with_role("boundary")
+    switching = (float(np.mean(np.abs(next(iter(boundary.values()))) > 1.0)) if boundary else math.nan)
+    adaptive = record.internals_with_role("adaptive")
+    theta_range = (max(float(np.nanmax(v) - np.nanmin(v)) for v in adaptive.values()) if adaptive
+                   else math.nan)
     return {
         "scenario": scenario.name,
         "controller": scenario.controller.value,
@@ -134,6 +143,9 @@ def scenario_metrics(preset: Preset, scenario: Scenario, record: RunRecord) -> d
         "rmse_after20_m": rmse_after(t, err, 20.0),
         "chattering_n_per_s": total_variation_per_s(t, u),
         "peak_gain": peak_gain,
+        "switching_share": switching,
+        "theta_range": theta_range,
+        "variant": controller_label(scenario_configs(preset, scenario)[1]),
     }
 
 
@@ -169,7 +181,8 @@ def run_paper(preset: Preset, out_dir: Path, *, plot: bool = True,
         if plot:
             from lab.plots import plot_scenario
 
-            plot_scenario(record, scenario.title + f" [{preset.name}{label}]",
+            variant = controller_label(scenario_configs(preset, scenario)[1])
+            plot_scenario(record, scenario.title + f" [{preset.name}{label}: {variant}]",
                           out_dir / f"{scenario.name}_{scenario.controller.value}.png")
         if progress is not None:
             progress(scenario)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from depthpilot.config import ConfigError
 from depthpilot.link import LinkError
-from depthpilot.presets import PRESETS, config_document
+from depthpilot.presets import PRESETS, config_document, presets_help
 from depthpilot.process import fail, on_termination
 from depthpilot.wire import SITL_URL_DEFAULT, VEHICLE_SYSID_DEFAULT
 from sitl.app import SitlApp, SitlOptions
@@ -24,7 +24,7 @@ PROG = "depthpilot-sitl"
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description="Heave-channel AUV simulator speaking MAVLink HIL.")
     p.add_argument("--config", type=Path, help="TOML file; its [sitl] table is used")
-    p.add_argument("--preset", choices=PRESETS, help="start from a shipped preset")
+    p.add_argument("--preset", choices=PRESETS, help=presets_help("start from a shipped preset: "))
     p.add_argument("--link", default=SITL_URL_DEFAULT,
                    help=f"mavutil connection string of the autopilot (default {SITL_URL_DEFAULT})")
     p.add_argument("--speed", type=float, default=1.0,

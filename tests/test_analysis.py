@@ -201,7 +201,10 @@ def test_analyze_flight_against_ground_truth() -> None:
     assert [c.overshoot_m for c in report.changes] == pytest.approx([0.015, 0.015], abs=1e-4)
     assert report.est_depth_rmse_m == pytest.approx(0.04)
     assert report.est_rate_rmse_m_s == pytest.approx(0.02)
-    assert report.nees_mean == pytest.approx(3.0) and report.nees_states == 3
+    assert report.nes == pytest.approx((1.0, 1.0, 1.0)) and report.nes_states == 3
+    assert report.nes_diag_sum == pytest.approx(3.0)
+    assert report.adaptive_range == pytest.approx(1.0)  # theta1 from 0 to -1
+    assert math.isnan(report.switching_share)  # no boundary-layer controller flown
     assert report.thrust_hf_share == pytest.approx(0.25 / 4.25, abs=3e-3)
     assert report.thrust_peak_n == pytest.approx(12.5, abs=0.05)
     assert report.thrust_mean_abs_n == pytest.approx(10.0, abs=0.01)
@@ -222,7 +225,7 @@ def test_analyze_flight_falls_back_to_the_estimate() -> None:
     assert report.rmse_m == pytest.approx(math.sqrt(0.04**2 + 0.015**2 / 2), rel=1e-3)
     assert report.rows()["unsettled_changes"] == 2  # |error| >= 2.5 cm > 2 cm throughout
     assert math.isnan(float(report.rows()["settle_worst_s"]))
-    assert math.isnan(report.est_depth_rmse_m) and math.isnan(report.nees_mean) and report.nees_states == 0
+    assert math.isnan(report.est_depth_rmse_m) and math.isnan(report.nes_diag_sum) and report.nes_states == 0
     assert report.link_duration_s == 40.0  # span of the wall_time_s columns
     assert report.frames == {"ctrl": 2001, "MISSION_ITEM_REACHED": 2, "HEARTBEAT": 41}
     assert report.rows()["warnings"] == "short log"
@@ -254,3 +257,25 @@ def test_rows_compare_and_exports_have_a_stable_shape() -> None:
     data = json.loads(to_json([a, b]))
     assert [d["name"] for d in data] == ["run", "run"] and data[1]["settle_worst_s"] is None
     assert len(data[0]["changes"]) == 2 and data[0]["mission"][0]["seq"] == 1
+
+
+def test_switching_share_is_the_time_outside_the_boundary_layer() -> None:
+    """An SMC log: |s/phi| > 1 for a known share of the flying time; ASMC rows do not count."""
+    dt = 0.01
+    t = np.arange(0.0, 20.0, dt)
+    ctrl = {name: np.full(t.size, np.nan) for name in CTRL.fields}
+    smc = next(k for k in controllers() if k.name == "smc")
+    asmc = next(k for k in controllers() if k.name == "asmc")
+    s_phi = f"internal_{[i.name for i in smc.internals].index('s_phi')}"
+    theta1 = f"internal_{[i.name for i in asmc.internals].index('theta1')}"
+    is_smc = t < 10.0
+    ctrl.update({"time_usec": np.round(t * 1e6).astype(np.int64), "depth_ref_m": np.zeros(t.size),
+                 "controller": np.where(is_smc, float(smc.code), float(asmc.code)),
+                 "thrust_n": np.zeros(t.size)})
+    ctrl[s_phi] = np.where(is_smc, np.where(t < 3.0, 2.0, 0.5), np.nan)  # outside for 3 of 10 s
+    ctrl[theta1] = np.where(is_smc, np.nan, 0.2)  # never adapts
+    report = analyze_flight({"ctrl": ctrl}, name="smc")
+    assert report.switching_share == pytest.approx(0.3, abs=2e-3)
+    assert report.adaptive_range == 0.0
+    row = report.rows()
+    assert row["switching_share"] == report.switching_share and row["adaptive_range"] == 0.0

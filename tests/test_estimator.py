@@ -170,7 +170,9 @@ def _kalman_pair_run(seed: int, steps: int) -> tuple[dict[str, float], int, int]
         before = scalar.rejected_count
         est_s = scalar.update(dt_k, pressure)
         reference.update(dt_k, pressure)
-        reinits += scalar.rejected_count > before and est_s.heave_rate_m_s == 0.0
+        # A re-initialization (which keeps the rate) resets z'' to 0 and P to its prior.
+        reinits += (scalar.rejected_count > before and est_s.heave_accel_m_s2 == 0.0
+                    and est_s.var_depth_m2 == params.measurement_noise_m**2)
         assert scalar.rejected_count == reference.rejected_count, k  # the same gating decisions
         assert scalar.initialized and reference.initialized
         xs, xr = scalar.kf.x, np.asarray(reference.kf.x)
@@ -230,3 +232,102 @@ def test_unknown_kalman_backend_is_refused() -> None:
 
     with pytest.raises(ConfigError, match="backend"):
         KalmanDepthEstimator(EstimatorParams(), backend="numpy")
+
+
+# --- input-aware Kalman filter (kind "kalman_input") ---------------------------------------------
+
+def _input_kalman_pair(seed: int, steps: int) -> tuple[float, int]:
+    """Largest relative difference (state, P) between the scalar and filterpy backends."""
+    from autopilot.control.base import ModelParams
+    from autopilot.estimator import InputKalmanEstimator, KalmanInputParams
+
+    params = EstimatorParams(gate_reset_after=20)
+    model = ModelParams()
+    pair = [InputKalmanEstimator(params, KalmanInputParams(), model, backend=b) for b in ("scalar", "filterpy")]
+    rng = np.random.default_rng(seed)
+    worst = 0.0
+    for k in range(steps):
+        thrust = 8.0 * math.sin(0.003 * k) + (20.0 if 3000 < k < 3200 else 0.0)
+        depth = 0.4 * math.sin(0.002 * k) + 0.02 * rng.standard_normal()
+        depth += 1.0 if 5000 < k < 5060 else 0.0  # a 60-sample excursion: gated, then re-init
+        depth += 0.5 if k % 977 == 0 else 0.0  # spikes
+        dt = 0.01 if k % 1500 else 0.02  # a dt change
+        for e in pair:
+            e.set_thrust(thrust)
+            if k == 12000:
+                e.retune(EstimatorParams(measurement_noise_m=0.03, gate_reset_after=20))
+        pressure = None if k % 9 == 4 else _pressure(params, depth)
+        for e in pair:
+            e.update(dt if k else 0.0, pressure)
+        xa, xb = np.array(pair[0].state), np.array(pair[1].state)
+        worst = max(worst, float(np.max(np.abs(xa - xb) / (np.abs(xb) + 1e-3))),
+                    float(np.max(np.abs(pair[0].covariance - pair[1].covariance)
+                                 / (np.abs(pair[1].covariance) + 1e-12))))
+    assert pair[0].rejected_count == pair[1].rejected_count
+    return worst, pair[0].rejected_count
+
+
+def test_input_kalman_scalar_backend_matches_filterpy() -> None:
+    worst, rejected = _input_kalman_pair(0, 20_000)
+    assert rejected > 20  # spikes and the excursion were gated, and a re-initialization happened
+    assert worst < 1e-10, worst
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_input_kalman_nees_inside_95_percent_chi_square_bounds(seed: int) -> None:
+    from lab.derive.nees import nees_run
+
+    result = nees_run("kalman_input", 3e-4, seed)
+    assert result.lo < result.mean_nees < result.hi, result
+    # Input-aware: the rate is ~40 % more accurate than the input-blind filter's on the same run.
+    blind = nees_run("kalman", 3e-4, seed)
+    assert result.rms[1] < 0.75 * blind.rms[1], (result.rms, blind.rms)
+
+
+def test_input_kalman_disturbance_state_is_the_missing_acceleration() -> None:
+    """Constant thrust and a constant force the model lacks: at the terminal rate d = -F/m^ + mismatch."""
+    from autopilot.control.base import ModelParams
+    from autopilot.estimator import InputKalmanEstimator, KalmanInputParams
+
+    params = EstimatorParams()
+    model = ModelParams(mass_kg=55.0, drag_kg_m=250.0)
+    kf = InputKalmanEstimator(params, KalmanInputParams(), model)
+    thrust_n, force_n, drag = 10.0, 3.0, 250.0
+    rate = math.sqrt((thrust_n - force_n) / drag)  # true terminal rate: drag = thrust - force
+    depth = 0.0
+    for k in range(20_000):
+        depth += 0.01 * rate
+        kf.set_thrust(thrust_n)
+        est = kf.update(0.01 if k else 0.0, _pressure(params, depth))
+    assert est.heave_rate_m_s == pytest.approx(rate, abs=1e-6)
+    assert est.disturbance_accel_m_s2 == pytest.approx(-force_n / 55.0, abs=1e-6)
+    assert est.heave_accel_m_s2 == pytest.approx(0.0, abs=1e-6)
+
+
+def test_reinitialization_takes_the_rate_of_the_rejected_samples() -> None:
+    """After gate_reset_after rejections every gated estimator restarts on the measurement with the
+    rate the rejected samples show (a least-squares slope), not at rest and not its stale
+    prediction: here the vehicle changes from 0.2 m/s down to 0.3 m/s up during the streak."""
+    from autopilot.control.base import ModelParams
+    from autopilot.estimator import EsoParams, ExtendedStateObserver, InputKalmanEstimator, KalmanInputParams
+
+    params = EstimatorParams(gate_reset_after=50)
+    model = ModelParams()
+    rate = 0.2
+    for est in (KalmanDepthEstimator(params), InputKalmanEstimator(params, KalmanInputParams(), model),
+                ExtendedStateObserver(params, EsoParams(), model)):
+        depth = 0.0
+        rng = np.random.default_rng(3)
+        for k in range(3000):
+            depth += 0.01 * rate
+            est.set_thrust(250.0 * rate * rate)
+            out = est.update(0.01 if k else 0.0, _pressure(params, depth + 0.02 * rng.standard_normal()))
+        assert out.heave_rate_m_s == pytest.approx(rate, abs=0.01)
+        depth += 1.0  # a 1 m step the model cannot explain, the vehicle now climbing at 0.3 m/s
+        for _ in range(50):
+            depth -= 0.01 * 0.3
+            out = est.update(0.01, _pressure(params, depth + 0.02 * rng.standard_normal()))
+        name = type(est).__name__
+        assert est.rejected_count >= 50, name
+        assert out.depth_m == pytest.approx(depth, abs=0.07), name  # the measurement
+        assert out.heave_rate_m_s == pytest.approx(-0.3, abs=0.06), name  # 50 samples: sigma 0.02 m/s

@@ -2,20 +2,27 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
 import pytest
 
+from autopilot.registry import EstimatorKind
 from autopilot.supervisor import Mission
 from lab.inprocess import run_inprocess
 from lab.paper import SCENARIOS, load_preset, scenario_configs, scenario_metrics
 from lab.paper_stack import fly_scenario
 
 
-@pytest.mark.parametrize("name", ["fig10"])
-def test_stack_metrics_equal_in_process_metrics(name: str, tmp_path: Path) -> None:
-    preset = load_preset("paper")
+@pytest.mark.parametrize(("preset_name", "estimator", "name"),
+                         [("paper", "kalman", "fig10"), ("tuned", "kalman_input", "fig9")])
+def test_stack_metrics_equal_in_process_metrics(preset_name: str, estimator: str, name: str,
+                                                tmp_path: Path) -> None:
+    """Also the input-aware Kalman filter in the autopilot process, fed the thrust it commanded."""
+    preset = load_preset(preset_name)
+    preset = dataclasses.replace(preset, scenarios=dataclasses.replace(
+        preset.scenarios, noisy_estimator=EstimatorKind(estimator)))
     scenario = next(s for s in SCENARIOS if s.name == name)
     duration = 30.0
     stack = fly_scenario(preset, scenario, tmp_path / f"{name}.tlog", duration_s=duration)

@@ -41,6 +41,38 @@ def test_governor_plan_is_flyable_and_merges_with_the_path() -> None:
     assert worst_after_merge < 1e-6
 
 
+@pytest.mark.parametrize("limit_m_s", [0.05, 0.1, 0.2])
+def test_governor_plan_obeys_the_trajectory_rate_limits(limit_m_s: float) -> None:
+    """From 1 m above the path (and 1 m below it) the plan's rate never exceeds the mission rate
+    limits; with the default 0.5 m/s the tuned preset's plan is unchanged."""
+    from autopilot.trajectory import TrajectoryLimits
+
+    tuned = load_preset("tuned").autopilot
+    limits = TrajectoryLimits(max_descent_rate_m_s=limit_m_s, max_ascent_rate_m_s=limit_m_s / 2)
+    for z0 in (-1.0, 2.0):  # 1 m above the path start: descends; 2 m below it: climbs
+        gov = ReferenceGovernor(tuned.governor, tuned.model, limits)
+        free = ReferenceGovernor(tuned.governor, tuned.model)
+        fastest_down, fastest_up, deviation = 0.0, 0.0, 0.0
+        for i in range(3001):
+            ref = paper_reference(i * DT_S)
+            r = gov.update(DT_S if i else 0.0, StateEstimate(z0, 0.0, 0.0), ref)
+            f = free.update(DT_S if i else 0.0, StateEstimate(z0, 0.0, 0.0), ref)
+            fastest_down, fastest_up = max(fastest_down, r.rate_m_s), min(fastest_up, r.rate_m_s)
+            deviation = max(deviation, abs(r.depth_m - f.depth_m))
+        assert fastest_down <= limits.max_descent_rate_m_s + 1e-12
+        assert fastest_up >= -limits.max_ascent_rate_m_s - 1e-12
+        binding = (fastest_down / limits.max_descent_rate_m_s if z0 < 0
+                   else -fastest_up / limits.max_ascent_rate_m_s)
+        assert binding > 0.999, (z0, fastest_down, fastest_up)  # the limit is reached: it binds
+        assert deviation > 0.05  # a slower plan than the unlimited one
+    default = ReferenceGovernor(tuned.governor, tuned.model, TrajectoryLimits())
+    free = ReferenceGovernor(tuned.governor, tuned.model)
+    for i in range(3001):
+        ref = paper_reference(i * DT_S)
+        assert default.update(DT_S if i else 0.0, StateEstimate(-1.0, 0.0, 0.0), ref) == \
+            free.update(DT_S if i else 0.0, StateEstimate(-1.0, 0.0, 0.0), ref)
+
+
 def test_governor_off_passes_the_reference_and_budget_is_checked() -> None:
     gov = ReferenceGovernor(GovernorParams(), ModelParams())
     ref = Reference(0.3, 0.1, 0.01)
@@ -80,7 +112,7 @@ def test_unknown_kinds_raise_naming_the_known_ones() -> None:
     )
 
     controllers, estimators = ", ".join(controller_choices()), ", ".join(estimator_choices())
-    assert controllers.startswith("smc, asmc, pid") and estimators == "kalman, none, eso"
+    assert controllers.startswith("smc, asmc, pid") and estimators == "kalman, none, eso, kalman_input"
     with pytest.raises(RegistryError, match=f"known: {controllers}$"):
         controller_spec("lqr")
     with pytest.raises(RegistryError, match=f"known: {estimators}$"):

@@ -52,6 +52,8 @@ INTERNALS = (
     Internal("s", "m/s", "sliding variable s = z~' + lambda z~, eq. (2)", "surface"),
     Internal("s_dot", "m/s^2", "its derivative z~'' + lambda z~' (from the estimated z'')", "surface_rate"),
     Internal("k", "N", "switching gain K", "gain"),
+    Internal("s_phi", "", "s / phi: beyond +-1 the law switches (sliding mode), inside it is the linear "
+             "gain K/phi on s", "boundary"),
 )
 """Telemetry internals, in ControlOutput.internals order."""
 
@@ -88,4 +90,4 @@ class SlidingModeController:
             demand = self._lowpass.apply(dt_s, demand, feedforward_n(m, reference))  # (C3)
         thrust = clip(demand, m.thrust_limit_n)
         s_dot = estimate.heave_accel_m_s2 - reference.accel_m_s2 + p.lambda_per_s * err_rate
-        return ControlOutput(thrust, demand, thrust != demand, (s, s_dot, p.gain_n))
+        return ControlOutput(thrust, demand, thrust != demand, (s, s_dot, p.gain_n, s / p.boundary_layer_m_s))
