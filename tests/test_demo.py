@@ -86,7 +86,13 @@ def test_demo_flies_logs_and_analyses(tmp_path: Path, controller: str) -> None:
 
 
 def test_demo_ctrl_c_leaves_no_process(tmp_path: Path) -> None:
-    proc = subprocess.Popen([sys.executable, "-m", "ground", "demo", "--out", str(tmp_path / "d")],
+    # A mission with a long hold: the demo mission flies in ~2 s of wall time in lockstep, which a
+    # loaded CI machine can spend between reading "mission started" and sending the signal (seen
+    # once: the demo had finished, exit 0). 3000 s of hold is ~30 s of wall time.
+    mission = tmp_path / "long.toml"
+    mission.write_text('[mission]\n\n[[mission.item]]\nkind = "waypoint"\ndepth_m = 1.0\nhold_s = 3000.0\n')
+    proc = subprocess.Popen([sys.executable, "-m", "ground", "demo", "--out", str(tmp_path / "d"),
+                             "--mission", str(mission)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
         seen: list[int] = []
