@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import enum
 import math
+import statistics
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -321,10 +322,11 @@ class RejectedRun:
     """The samples of a streak of gated-out measurements: times (s, any origin) and depths (m).
 
     When a streak is long enough to re-initialize an estimator (a real depth step, or a fault that
-    ended), its rate estimate is half a second of prediction only: stale, and while manoeuvring
-    far off. The re-initialization takes the rate from the rejected samples themselves instead: the
-    least-squares slope of depth on time over the streak (with 2 cm noise, 50 samples over 0.5 s
-    give it to ~2 cm/s).
+    ended), its own rate estimate is half a second of prediction only: stale, and while manoeuvring
+    far off. The re-initialization takes depth and rate from the rejected samples instead, by a
+    Theil-Sen fit (median of the pairwise slopes, then the median intercept): robust to the spikes
+    that may be among them (up to ~29 %), and with 2 cm noise, 50 samples over 0.5 s give the rate
+    to ~2-3 cm/s. O(n^2) in the streak, once per re-initialization.
     """
 
     __slots__ = ("_depths", "_times")
@@ -341,17 +343,16 @@ class RejectedRun:
         self._times.append(time_s)
         self._depths.append(depth_m)
 
-    def slope_m_s(self, fallback_m_s: float) -> float:
-        """Least-squares d(depth)/dt over the streak; ``fallback_m_s`` with fewer than two distinct times."""
-        n = len(self._times)
-        if n < 2:
-            return fallback_m_s
-        t_mean = sum(self._times) / n
-        z_mean = sum(self._depths) / n
-        stt = sum((t - t_mean) ** 2 for t in self._times)
-        if not stt > 0.0:
-            return fallback_m_s
-        return sum((t - t_mean) * (z - z_mean) for t, z in zip(self._times, self._depths, strict=True)) / stt
+    def fit(self, depth_m: float, rate_m_s: float) -> tuple[float, float]:
+        """(depth at the last sample (m), rate (m/s)); the arguments when the streak cannot say."""
+        t, z = self._times, self._depths
+        n = len(t)
+        slopes = [(z[j] - z[i]) / (t[j] - t[i]) for i in range(n) for j in range(i + 1, n) if t[j] > t[i]]
+        if not slopes:
+            return depth_m, rate_m_s
+        slope = statistics.median(slopes)
+        t_end = t[-1]
+        return statistics.median(zi + slope * (t_end - ti) for ti, zi in zip(t, z, strict=True)), slope
 
 
 class KalmanDepthEstimator:
@@ -453,11 +454,11 @@ class KalmanDepthEstimator:
                     self._consecutive_rejects += 1
                     self._rejected.add(self._clock_s, depth_m)
                     if self._consecutive_rejects >= self.params.gate_reset_after:
-                        # Re-initialize on the measurement (a real step, or a fault that ended)
-                        # with the rate of the rejected samples (RejectedRun): the vehicle did not
-                        # stop. z'' restarts from 0 (its prior sigma covers it).
+                        # Re-initialize (a real step, or a fault that ended) on depth and rate of
+                        # the rejected samples (RejectedRun): the vehicle did not stop. z''
+                        # restarts from 0 (its prior sigma covers it).
                         rate = fast._x[1] if fast is not None else float(self.kf.x[1])
-                        self._initialize(depth_m, self._rejected.slope_m_s(rate))
+                        self._initialize(*self._rejected.fit(depth_m, rate))
                         self._rejected.clear()
                 elif fast is not None:
                     self._consecutive_rejects = 0
@@ -503,8 +504,8 @@ class InputKalmanEstimator:
     The reported z'' is the model's, ``a`` with the last thrust, and its variance
     ``g^2 P_ww - 2 g P_wd + P_dd``; ``disturbance_accel_m_s2`` is d. Gating as the Kalman
     filter's: normalized innovation above ``gate_sigma^2`` is dropped, and after
-    ``gate_reset_after`` drops the filter re-initializes on the measurement with the rate of the
-    rejected samples (:class:`RejectedRun`) and its d (a depth step does not stop the vehicle).
+    ``gate_reset_after`` drops the filter re-initializes on depth and rate fitted to the rejected
+    samples (:class:`RejectedRun`; a depth step does not stop the vehicle), d from its prior.
 
     ``backend="scalar"`` (default) runs the equations in Python floats (reproducible bit for bit on
     any machine, ~4x faster); ``backend="filterpy"`` runs filterpy's ``KalmanFilter``;
@@ -634,8 +635,10 @@ class InputKalmanEstimator:
                     self._consecutive_rejects += 1
                     self._rejected.add(self._clock_s, depth_m)
                     if self._consecutive_rejects >= self.params.gate_reset_after:
-                        _, w, d = self.state  # the rate from the rejected samples, d kept
-                        self._initialize(depth_m, self._rejected.slope_m_s(w), d)
+                        # Depth and rate from the rejected samples; d restarts from its prior:
+                        # the model disagreed with the data for the whole streak (a stuck sensor
+                        # drives d to -u/m^), so its d is suspect.
+                        self._initialize(*self._rejected.fit(depth_m, self.state[1]), 0.0)
                         self._rejected.clear()
                 elif fast is not None:
                     self._consecutive_rejects = 0
@@ -720,8 +723,8 @@ class ExtendedStateObserver:
 
     Gating (source ``pressure``): a sample whose innovation exceeds ``gate_sigma`` times
     ``measurement_noise_m`` is dropped (predict only) and counted; after ``gate_reset_after``
-    consecutive drops the observer re-initializes on the measurement, keeping w^ and d^, as the
-    Kalman filter does.
+    consecutive drops the observer re-initializes on depth and rate fitted to the rejected samples,
+    d^ = 0, as the Kalman filters do.
     With source ``kalman`` the filter gates and the observer corrects on its depth.
     """
 
@@ -773,7 +776,8 @@ class ExtendedStateObserver:
                     self._rejected.add(self._clock_s, measured)
                     if self._consecutive_rejects >= params.gate_reset_after:
                         self._initialized = False  # a real step: start afresh on it
-                        self.rate_m_s = self._rejected.slope_m_s(self.rate_m_s)
+                        measured, self.rate_m_s = self._rejected.fit(measured, self.rate_m_s)
+                        self.disturbance_m_s2 = 0.0  # suspect after a streak (a stuck sensor)
                         self._rejected.clear()
                     else:
                         measured = None
@@ -784,8 +788,8 @@ class ExtendedStateObserver:
         if not self._initialized:
             if measured is None:
                 return self._estimate
-            # First sample: at rest. A re-initialization (a real step) keeps d^ and takes the
-            # rate of the rejected samples (RejectedRun, set above).
+            # First sample: at rest. A re-initialization (a real step) takes depth and rate fitted
+            # to the rejected samples and d^ = 0 (RejectedRun, set above).
             rate, disturbance = (self.rate_m_s, self.disturbance_m_s2) if self._started else (0.0, 0.0)
             self._initialized = self._started = True
             self._consecutive_rejects = 0

@@ -324,8 +324,10 @@ class DepthAutopilot:
         if (config.controller, config.model, controller_section(config)) != (
                 old.controller, old.model, controller_section(old)):
             self._controller = make_controller(config.controller, config)
-        if (config.governor, config.model, config.trajectory) != (old.governor, old.model, old.trajectory):
+        if config.governor != old.governor or config.model != old.model:
             self._governor = ReferenceGovernor(config.governor, config.model, config.trajectory)
+        elif config.trajectory != old.trajectory:
+            self._governor.limits = config.trajectory  # keep the plan: no thrust kick (G1/G2')
 
     def _track_mission(self, time_s: float) -> None:
         """MISSION_ITEM_REACHED / MISSION_CURRENT bookkeeping and the 'mission complete' event."""

@@ -78,8 +78,8 @@ CTRL = ArrayLayout(
     ("thrust_n", "thrust_demand_n", "depth_est_m", "rate_est_m_s", "accel_est_m_s2", "depth_ref_m",
      "rate_ref_m_s", "accel_ref_m_s2", "mode", "failsafe", "var_depth_m2", "var_rate_m2_s2",
      "var_accel_m2_s4", "controller", "estimator", *(f"internal_{i}" for i in range(INTERNAL_SLOTS))),
-    "autopilot -> ground: thrust (commanded and before saturation, N), estimate, the governed "
-    "reference the controller tracks, mode and failsafe numbers, the estimator covariance "
+    "autopilot -> ground: thrust (commanded and before saturation, N), estimate, the mission "
+    "reference (not the governor's plan), mode and failsafe numbers, the estimator covariance "
     "diagonal, controller and estimator codes, the controller's internals. NaN where not flying.")
 
 CTRL_V1 = ArrayLayout(

@@ -182,7 +182,7 @@ def run_paper(preset: Preset, out_dir: Path, *, plot: bool = True,
             from lab.plots import plot_scenario
 
             variant = controller_label(scenario_configs(preset, scenario)[1])
-            plot_scenario(record, scenario.title + f" [{preset.name}{label}: {variant}]",
+            plot_scenario(record, scenario.title + f" [{preset.name}{label}]\n{variant}",
                           out_dir / f"{scenario.name}_{scenario.controller.value}.png")
         if progress is not None:
             progress(scenario)

@@ -331,3 +331,31 @@ def test_reinitialization_takes_the_rate_of_the_rejected_samples() -> None:
         assert est.rejected_count >= 50, name
         assert out.depth_m == pytest.approx(depth, abs=0.07), name  # the measurement
         assert out.heave_rate_m_s == pytest.approx(-0.3, abs=0.06), name  # 50 samples: sigma 0.02 m/s
+
+
+def test_reinitialization_fit_ignores_spikes_among_the_rejected_samples() -> None:
+    """The re-initialization's Theil-Sen fit: 20 % spikes of +-0.5 m among the 50 rejected samples
+    move neither the depth nor the rate it restarts from; the input-aware filter restarts d from 0
+    (after a streak its d is suspect: a stuck sensor drives it to -u/m)."""
+    from autopilot.control.base import ModelParams
+    from autopilot.estimator import EsoParams, ExtendedStateObserver, InputKalmanEstimator, KalmanInputParams
+
+    params = EstimatorParams(gate_reset_after=50)
+    model = ModelParams()
+    for est in (KalmanDepthEstimator(params), InputKalmanEstimator(params, KalmanInputParams(), model),
+                ExtendedStateObserver(params, EsoParams(), model)):
+        rng = np.random.default_rng(5)
+        depth = 0.0
+        for k in range(2000):
+            est.set_thrust(0.0)
+            est.update(0.01 if k else 0.0, _pressure(params, depth + 0.02 * rng.standard_normal()))
+        depth = 2.0  # a real 2 m step, then descending at 0.1 m/s
+        for k in range(50):
+            depth += 0.001
+            spike = 0.5 * float(rng.choice([-1.0, 1.0])) if k % 5 == 2 and k != 49 else 0.0
+            out = est.update(0.01, _pressure(params, depth + 0.02 * rng.standard_normal() + spike))
+        name = type(est).__name__
+        assert out.depth_m == pytest.approx(depth, abs=0.03), name
+        assert out.heave_rate_m_s == pytest.approx(0.1, abs=0.06), name
+        if isinstance(est, InputKalmanEstimator):
+            assert out.disturbance_accel_m_s2 == 0.0

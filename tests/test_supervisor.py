@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import pytest
 
@@ -232,3 +233,46 @@ def test_depth_limit_during_a_mission_surfaces_without_tracking_it() -> None:
     assert steps[0].failsafe is Failsafe.DEPTH_LIMIT and steps[0].mode is Mode.AUTO
     assert all(s.reference is not None and s.reference.depth_m < 1.0 for s in steps[1:])  # going up
     assert ap.reached == [] and all("mission complete" not in e.text for s in steps for e in s.events)
+
+
+def _fly_with_limit_change(change_at: int | None, *, rebuild: bool = False) -> list[float]:
+    """The tuned autopilot on the simulated vehicle (2 cm noise), a 1 m -> 3 m setpoint; at step
+    ``change_at`` the descent limit changes 0.24 -> 0.3 m/s. The thrust of every step."""
+    from autopilot.governor import ReferenceGovernor
+    from lab.paper import load_preset
+    from sitl.sim import VehicleSim
+
+    preset = load_preset("tuned")
+    cfg = preset.autopilot
+    sitl = dataclasses.replace(preset.sitl, initial_depth_m=1.0, sensor=dataclasses.replace(
+        preset.sitl.sensor, noise_depth_m=0.02))
+    sim = VehicleSim(sitl)
+    ap = DepthAutopilot(cfg)
+    thrusts, thrust_n = [], 0.0
+    for k in range(1500):
+        if k == 1:
+            ap.arm()
+            ap.set_guided_depth(3.0)
+        if k == change_at:
+            limits = dataclasses.replace(cfg.trajectory, max_descent_rate_m_s=0.3)
+            new = dataclasses.replace(cfg, trajectory=limits)
+            ap.reconfigure(new)
+            if rebuild:  # what reconfigure did before: a new governor, its plan restarted
+                ap._governor = ReferenceGovernor(new.governor, new.model, new.trajectory)
+        sample = sim.sense()
+        thrust_n = ap.step(k * 0.01, sample.pressure_pa if sample else None).thrust_n
+        thrusts.append(thrust_n)
+        sim.advance(thrust_n / sitl.thruster.max_thrust_n, 10)
+    return thrusts
+
+
+def test_trajectory_limit_change_in_flight_keeps_the_governor_plan() -> None:
+    """A TRAJ_* change in flight updates the governor's limits in place: the plan (and so the
+    thrust) goes on as before, where rebuilding the governor restarted the plan from the noisy
+    estimate and kicked the thrust (found by an independent re-test: 1.7-4.5 N steps)."""
+    base, changed = _fly_with_limit_change(None), _fly_with_limit_change(900)
+    rebuilt = _fly_with_limit_change(900, rebuild=True)
+    assert changed[:900] == base[:900]
+    assert abs(changed[900] - base[900]) < 1e-9  # no kick at the change
+    steady = max(abs(b - a) for a, b in itertools.pairwise(base[880:901]))
+    assert abs(rebuilt[900] - rebuilt[899]) > 3 * steady  # the old behaviour: a kick

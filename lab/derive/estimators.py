@@ -5,12 +5,13 @@
 
 The ``tuned`` preset's noisy rows (fig7-fig10: 2 cm noise, z(0) = 0 and -1 m) flown with its
 estimator, the hand-written extended state observer (``eso``, w_o = 1.76 rad/s, tuned with the
-controller on these scenarios) and with the input-aware Kalman filter (``kalman_input``, whose
-only setting, q_d, is NEES-calibrated open loop: docs/estimator.md, not tuned on these runs),
-everything else equal. Seeds: the preset's eight tuned-on sensor/disturbance pairs and
-``--heldout`` fresh ones (sensor 5000 + i, disturbance 6000 + i). Per run: t_converge (2 cm
-band), RMSE after convergence and after 20 s (ground truth), chattering, and the estimator's
-own RMS rate error against truth after 20 s.
+controller on these scenarios), with the input-aware Kalman filter (``kalman_input``, whose
+only setting, q_d, is NEES-calibrated open loop: docs/estimator.md, not tuned on these runs) and
+with the input-blind constant-acceleration filter (``kalman``), everything else equal. Seeds:
+the preset's eight tuned-on sensor/disturbance pairs and ``--heldout`` fresh ones (sensor
+5000 + i, disturbance 6000 + i). Per run: t_converge (2 cm band), RMSE after convergence and
+after 20 s (ground truth), chattering, and the estimator's own RMS rate error against truth
+after 20 s.
 """
 
 from __future__ import annotations
@@ -34,7 +35,8 @@ from lab.paper import SCENARIOS, Preset, Scenario, load_preset, scenario_configs
 
 TUNED_ON = ((1, 0), (2, 3), (7, 11), (42, 5), (3, 1), (5, 8), (11, 2), (13, 17))
 """The sensor/disturbance seed pairs the tuned preset was tuned and first scored on (docs/tuned.md)."""
-ESTIMATORS = ("eso", "kalman_input")
+ESTIMATORS = ("eso", "kalman_input", "kalman")
+"""The preset's ESO, the input-aware filter, and the input-blind one (the registry default)."""
 NOISY = tuple(s for s in SCENARIOS if s.noisy)
 
 
