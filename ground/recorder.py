@@ -108,11 +108,12 @@ class BackgroundRecording:
     def __init__(self, options: ZenohOptions, path: Path, *, sysid: int | None,
                  timeout_s: float = 600.0) -> None:
         self._finishing = threading.Event()
+        self._cancelled = threading.Event()
         self._subscribed = threading.Event()
         self._result: list[RecordResult] = []
         self._thread = threading.Thread(target=lambda: self._result.append(record_tlog(
             options, path, sysid=sysid, duration_s=timeout_s, ready=self._subscribed.set,
-            stop_after=self._is_stop)), daemon=True)
+            stop=self._cancelled.is_set, stop_after=self._is_stop)), daemon=True)
 
     def _is_stop(self, frame: bytes) -> bool:
         header = frame_header(frame)
@@ -127,6 +128,13 @@ class BackgroundRecording:
     def finish(self) -> None:
         """Stop after the next COMMAND_ACK (send a command after this call)."""
         self._finishing.set()
+
+    def cancel(self, timeout_s: float = 5.0) -> None:
+        """Stop now (an interrupted flight) and wait up to ``timeout_s`` for the thread to close
+        its session: a session left open in a thread can hold up the interpreter's exit."""
+        self._cancelled.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout_s)
 
     def join(self, timeout_s: float = 60.0) -> RecordResult:
         self._thread.join(timeout_s)

@@ -117,6 +117,7 @@ def run_demo(out_dir: Path, *, preset: str = "tuned", controller: str = "asmc",
     with Stack(cfg) as stack:
         stack.start_autopilot()
         vehicle = VehicleClient(options, sysid, discover_timeout_s=30)
+        recording: BackgroundRecording | None = None
         try:
             recording = BackgroundRecording(options, tlog, sysid=sysid, timeout_s=timeout_s)
             recording.start()
@@ -136,7 +137,10 @@ def run_demo(out_dir: Path, *, preset: str = "tuned", controller: str = "asmc",
             recording.finish()
             vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, DISARM_PARAM)  # its ACK is logged last
             logged = recording.join()
+            recording = None
         finally:
+            if recording is not None:  # interrupted (Ctrl-C, an error): stop the recording first
+                recording.cancel()
             vehicle.close()
     flight = read_flight(tlog)
     summary = flight_summary(flight)
