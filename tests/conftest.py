@@ -34,6 +34,13 @@ from sitl.disturbance import DisturbanceParams
 from sitl.plant import PlantParams
 from sitl.sensor import SensorParams
 
+# A suite started in the background of a non-interactive shell (`sh -c '... &'`, as CI runners and
+# nohup do) inherits SIGINT ignored, and so would every process a test starts: the Ctrl-C tests
+# would signal processes that cannot hear it. Python only installs its handler when SIGINT is not
+# ignored at startup; install it here, so children start with the default disposition.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
 
 @pytest.fixture
 def still_water() -> PlantParams:
