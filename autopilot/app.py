@@ -93,6 +93,9 @@ IDLE_STEP_EVERY_S = 0.1
 IDLE_STATE_EVERY_S = 1.0
 """While the simulator link is lost: SYS_STATUS, MISSION_CURRENT and CURRENT_MODE every second."""
 
+_OTHER_CHANNELS = (0.0,) * (ACTUATOR_CHANNELS - 1)
+assert HEAVE_CHANNEL == 0, "_send_answer puts the heave command first"
+
 SPIN_S = 0.001
 """Busy-poll window before sleeping on the simulator link (s): in fast lockstep the next
 HIL_SENSOR arrives within ~100 us; in real time this costs ~10 % of a core at 100 Hz."""
@@ -210,8 +213,9 @@ class AutopilotApp:
         """Mode of the previous control step: a change is announced by CURRENT_MODE at once."""
         self._truth: Any = None
         """The latest ground-truth HIL_STATE_QUATERNION forwarded (for MAV_CMD_REQUEST_MESSAGE)."""
-        self._answer = self.sim.mav.hil_actuator_controls_encode(0, [0.0] * ACTUATOR_CHANNELS, 0,
-                                                                 HIL_ACTUATOR_LOCKSTEP)
+        # The lockstep answer goes through a precompiled encoder (depthpilot.fastcodec: the bytes
+        # pymavlink would send, ~6x cheaper), the rest through pymavlink.
+        self._answer_out = self.sim.frame_encoder(mavlink.MAVLink_hil_actuator_controls_message)
         self.stop = False
 
     # -- output ----------------------------------------------------------------------------------
@@ -263,11 +267,7 @@ class AutopilotApp:
             self.steps += 1
             self.command = thrust_n_to_wire_control(step.thrust_n, self.config.model.full_thrust_n)
         # Answer first: the simulator is waiting on it (lockstep); telemetry can follow.
-        answer = self._answer  # one object, refilled: packing is the cost that remains
-        answer.time_usec = t_usec
-        answer.controls[HEAVE_CHANNEL] = self.command
-        answer.mode = base_mode(self.core.mode)
-        self.sim.send(answer)
+        self._send_answer(t_usec, self.command)
         if step is not None:
             self._announce(step.events)
             if step.mode is not self._last_mode:
@@ -395,10 +395,13 @@ class AutopilotApp:
         """The lockstep answer of a HIL_SENSOR whose handling failed: zero thrust for this period."""
         with contextlib.suppress(Exception):
             self.command = 0.0
-            answer = self._answer
-            answer.time_usec = int(msg.time_usec)
-            answer.controls[HEAVE_CHANNEL] = 0.0
-            self.sim.send(answer)
+            self._send_answer(int(msg.time_usec), 0.0)
+
+    def _send_answer(self, t_usec: int, command: float) -> None:
+        """HIL_ACTUATOR_CONTROLS for ``t_usec``: ``command`` on the heave channel, the rest 0."""
+        # Wire order: time_usec, flags, controls[16] (heave first), mode.
+        self._answer_out.send(t_usec, HIL_ACTUATOR_LOCKSTEP, command, *_OTHER_CHANNELS,
+                              base_mode(self.core.mode))
 
     def _refuse(self, link: Any, msg: Any) -> None:
         """The protocol's failure answer to a request whose handling raised."""

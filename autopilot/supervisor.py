@@ -471,7 +471,7 @@ class DepthAutopilot:
                  and time_s - self._changed_s > fs.stuck_timeout_s)
         if stale or stuck:
             self._raise_sensor_failsafe("depth sensor stuck" if stuck and not stale else "depth sensor stale")
-        elif pressure_pa is not None and Failsafe.SENSOR in self.failsafe and not stuck:
+        elif pressure_pa is not None and self.failsafe and Failsafe.SENSOR in self.failsafe and not stuck:
             self.failsafe &= ~Failsafe.SENSOR
             self._link_lost = False
             self._events.append(Event(Severity.NOTICE, "depth sensor back"))
@@ -487,8 +487,8 @@ class DepthAutopilot:
             self._apply(command, time_s)
         self._track_mission(time_s)
         # Depth limit.
-        if (self.armed and self.estimate is not None and Failsafe.DEPTH_LIMIT not in self.failsafe
-                and self.estimate.depth_m > self.config.depth_limit_m):
+        if (self.armed and self.estimate is not None and self.estimate.depth_m > self.config.depth_limit_m
+                and Failsafe.DEPTH_LIMIT not in self.failsafe):
             self.failsafe |= Failsafe.DEPTH_LIMIT
             self._go_to(time_s, 0.0)
             self._events.append(Event(Severity.CRITICAL, "failsafe: depth limit: surfacing"))
@@ -496,7 +496,7 @@ class DepthAutopilot:
         thrust_n, reference, output = 0.0, None, None
         if not self.armed:
             pass
-        elif Failsafe.SENSOR in self.failsafe:
+        elif self.failsafe and Failsafe.SENSOR in self.failsafe:
             if fs.sensor_action is FailsafeAction.SURFACE:
                 thrust_n = -min(fs.surface_thrust_n, self.config.model.thrust_limit_n)
         elif self.estimate is not None and self._trajectory is not None:

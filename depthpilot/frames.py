@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 from depthpilot.dialect import encoder, mavlink
+from depthpilot.fastcodec import FrameDecoder
+from depthpilot.wire import LOCKSTEP_MESSAGES
 
 MAGIC_V2, MAGIC_V1 = 0xFD, 0xFE
 """First byte of a MAVLink 2 / MAVLink 1 frame."""
@@ -82,13 +84,17 @@ class FrameParser:
     """MAVLink 2 parser of one link: decoded messages out, bad input counted.
 
     ``mav`` is the pymavlink object that decodes (and, with signing enabled on it, verifies);
-    ``datagrams`` selects datagram or stream mode (module docstring).
+    ``datagrams`` selects datagram or stream mode (module docstring). Whole frames of the lockstep
+    messages are decoded by :class:`~depthpilot.fastcodec.FrameDecoder` (the same messages,
+    counters and refusals, ~3x faster); ``fast=False`` leaves everything to pymavlink.
     """
 
-    def __init__(self, mav: mavlink.MAVLink | None = None, *, datagrams: bool = True) -> None:
+    def __init__(self, mav: mavlink.MAVLink | None = None, *, datagrams: bool = True,
+                 fast: bool = True) -> None:
         self.mav = mav if mav is not None else encoder(0, 0)
         self.mav.robust_parsing = True
         self.datagrams = datagrams
+        self._fast = FrameDecoder(LOCKSTEP_MESSAGES) if fast else None
         self.bad_frames = 0
         self.counter = SequenceCounter()
 
@@ -111,15 +117,26 @@ class FrameParser:
     def parse(self, data: bytes | bytearray) -> list[Any]:
         """Messages in ``data`` (one datagram, or the next stream chunk), valid ones only."""
         mav = self.mav
-        try:
-            msgs = mav.parse_buffer(data) or []
-        except Exception:  # pymavlink raises assorted errors on garbage
-            self.bad_frames += 1
-            msgs = []
-            self._reset_buffer()
-        if self.datagrams and mav.buf_len() > 0:
-            self.bad_frames += 1  # a truncated frame at the end of the datagram
-            self._reset_buffer()
+        msgs: list[Any] = []
+        if self._fast is not None and mav.buf_index == len(mav.buf):  # nothing pending in pymavlink
+            msgs, used = self._fast.take(data, mav)
+            if used == len(data):  # the lockstep case: whole, valid frames only
+                add = self.counter.add
+                for msg in msgs:
+                    header = msg._header
+                    add(header.srcSystem, header.srcComponent, header.seq)
+                return msgs
+            if used:
+                data = data[used:]
+        if data:
+            try:
+                msgs += mav.parse_buffer(data) or []
+            except Exception:  # pymavlink raises assorted errors on garbage
+                self.bad_frames += 1
+                self._reset_buffer()
+            if self.datagrams and mav.buf_len() > 0:
+                self.bad_frames += 1  # a truncated frame at the end of the datagram
+                self._reset_buffer()
         good = []
         counter = self.counter
         for msg in msgs:

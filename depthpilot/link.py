@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import errno
+import os
 import select
 import socket
 import time
@@ -21,6 +23,7 @@ from typing import Any, Protocol
 from pymavlink import mavutil
 
 from depthpilot.dialect import encoder, mavlink
+from depthpilot.fastcodec import FrameEncoder
 from depthpilot.frames import FrameParser
 
 RECV_BUFFER_BYTES = 4 * 1024 * 1024
@@ -75,7 +78,14 @@ def wait_readable(fd: int, timeout_s: float, spin_s: float = 0.0) -> bool:
 
 
 class MavutilTransport:
-    """The socket of a mavutil connection (UDP in/out, TCP client/server)."""
+    """The socket of a mavutil connection (UDP in/out, TCP client/server).
+
+    On a UDP link (not broadcast) the lockstep hot path calls the socket itself with mavutil's
+    bookkeeping, which costs ~1-3 us less per datagram than going through mavutil: a receive
+    records the sender as mavutil does (``udpin`` answers every peer it heard from), a send
+    with one peer known goes straight to it (with several, mavutil's ``write`` chooses), and an
+    empty socket is found by ``poll`` rather than by a failing ``recvfrom`` (an exception, ~2 us).
+    """
 
     def __init__(self, url: str) -> None:
         try:
@@ -84,9 +94,26 @@ class MavutilTransport:
             raise LinkError(f"cannot open {url}: {exc}") from exc
         self.url = url
         self.datagrams = isinstance(self.conn, mavutil.mavudp)
+        self._poller = select.poll()
         if self.datagrams:
+            self._poller.register(self.fileno(), select.POLLIN)
             with contextlib.suppress(OSError):
                 self.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECV_BUFFER_BYTES)
+            if not self.conn.broadcast:
+                self._sock = self.conn.port
+                if self.conn.udp_server:
+                    self.send = self.write = self._send_udpin  # type: ignore[method-assign]
+                    self.recv = self._recv_udpin  # type: ignore[method-assign]
+                else:
+                    host, port = self.conn.destination_addr
+                    try:
+                        self._destination = (socket.gethostbyname(host), port)
+                    except OSError as exc:
+                        raise LinkError(f"cannot open {url}: {exc}") from exc
+                    self.conn.destination_addr = self._destination
+                    self.conn.resolved_destination_addr = self._destination[0]
+                    self.send = self.write = self._send_udpout  # type: ignore[method-assign]
+                    self.recv = self._recv_udpout  # type: ignore[method-assign]
 
     def fileno(self) -> int:
         return int(self.conn.fd) if self.conn.fd is not None else int(self.conn.port.fileno())
@@ -107,8 +134,64 @@ class MavutilTransport:
             return None
         return data or None
 
+    def _send_udpin(self, data: bytes | bytearray) -> None:
+        clients = self.conn.clients
+        if len(clients) != 1:
+            self.send_via_mavutil(data)  # none yet (nothing to do), or several: mavutil's choice
+            return
+        for address in clients:
+            try:  # noqa: SIM105
+                self._sock.sendto(data, address)
+            except OSError:
+                pass
+
+    def _recv_udpin(self) -> bytes | None:
+        if not self._poller.poll(0):
+            return None
+        try:
+            data, address = self._sock.recvfrom(mavutil.UDP_MAX_PACKET_LEN)
+        except OSError:
+            return None
+        conn = self.conn
+        conn.clients.add(address)
+        conn.clients_last_alive[address] = time.time()
+        return data or None
+
+    def _send_udpout(self, data: bytes | bytearray) -> None:
+        try:  # noqa: SIM105
+            self._sock.sendto(data, self._destination)
+        except OSError:
+            pass
+
+    def _recv_udpout(self) -> bytes | None:
+        if not self._poller.poll(0):
+            return None
+        try:
+            data = self._sock.recv(mavutil.UDP_MAX_PACKET_LEN)
+        except OSError:
+            return None
+        return data or None
+
+    def send_via_mavutil(self, data: bytes | bytearray) -> None:
+        """:meth:`send` through mavutil's ``write`` (its peer selection and bookkeeping)."""
+        try:  # noqa: SIM105
+            self.conn.write(data)
+        except OSError:
+            pass
+
     def wait(self, timeout_s: float, *, spin_s: float = 0.0) -> bool:
-        return wait_readable(self.fileno(), timeout_s, spin_s)
+        if not self.datagrams:  # a TCP link may reconnect on another descriptor
+            return wait_readable(self.fileno(), timeout_s, spin_s)
+        if spin_s > 0.0:
+            poll = self._poller.poll
+            end = time.perf_counter() + min(spin_s, timeout_s)
+            while True:
+                if poll(0):
+                    return True
+                if time.perf_counter() >= end:
+                    break
+            timeout_s -= spin_s
+        return wait_readable(self.fileno(), timeout_s)
 
     def close(self) -> None:
         with contextlib.suppress(OSError):
@@ -182,6 +265,11 @@ class MavEndpoint:
         """Encode ``msg`` with this link's ids and sequence number, and send it."""
         self.mav.send(msg)
 
+    def frame_encoder(self, msg_class: type[mavlink.MAVLink_message]) -> FrameEncoder:
+        """A precompiled sender of one message type on this link (the lockstep hot path): the
+        same frames as :meth:`send`, sharing this link's sequence numbers and signing."""
+        return FrameEncoder(self.mav, msg_class)
+
     def wait(self, timeout_s: float, *, spin_s: float = 0.0) -> bool:
         return self.transport.wait(timeout_s, spin_s=spin_s)
 
@@ -206,6 +294,129 @@ class MavEndpoint:
         self.transport.close()
 
 
+UNIX_SCHEMES = ("unixin:", "unixout:")
+
+
+class UnixDatagramTransport:
+    """A Unix datagram socket: the simulator link when both processes share a host.
+
+    ``unixin:PATH`` binds PATH and answers the peers it heard from (as mavutil's ``udpin``
+    does: one peer, or every peer heard within the last second); ``unixout:PATH`` sends to PATH
+    from an address of its own in Linux's abstract namespace, so the answers come back. The
+    kernel path of a datagram is shorter than loopback UDP's (no IP stack, no softirq), which
+    the lockstep pays twice per exchange (docs/benchmarks.md). A stale PATH left by a process
+    that died is replaced; a PATH some live process is bound to is refused.
+    """
+
+    datagrams = True
+    PEER_TIMEOUT_S = 1.0
+
+    def __init__(self, url: str) -> None:
+        scheme, _, path = url.partition(":")
+        if not path:
+            raise LinkError(f"cannot open {url}: no socket path")
+        self.url = url
+        self._server = scheme == "unixin"
+        self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        try:
+            if self._server:
+                self._bind_server(path)
+            else:
+                self._sock.bind("")  # autobind: an abstract address the server can answer
+                self._destination = path
+            self._sock.setblocking(False)
+            with contextlib.suppress(OSError):
+                self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECV_BUFFER_BYTES)
+        except OSError as exc:
+            self._sock.close()
+            raise LinkError(f"cannot open {url}: {exc.strerror or exc}") from exc
+        self._path = path if self._server else None
+        self._poller = select.poll()
+        self._poller.register(self._sock.fileno(), select.POLLIN)
+        self.peers: dict[Any, float] = {}
+        """Server: peer address -> when it was last heard (monotonic s)."""
+
+    def _bind_server(self, path: str) -> None:
+        try:
+            self._sock.bind(path)
+        except OSError as exc:
+            if exc.errno != errno.EADDRINUSE:
+                raise
+            probe = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+            try:
+                probe.connect(path)  # someone is bound there: refuse
+            except OSError:
+                os.unlink(path)  # a file left by a process that died
+                self._sock.bind(path)
+            else:
+                raise
+            finally:
+                probe.close()
+
+    def fileno(self) -> int:
+        return self._sock.fileno()
+
+    def send(self, data: bytes | bytearray) -> None:
+        try:
+            if not self._server:
+                self._sock.sendto(data, self._destination)
+                return
+            peers = self.peers
+            if len(peers) == 1:
+                for address in peers:
+                    self._sock.sendto(data, address)
+                return
+            now = time.monotonic()
+            for address, seen in list(peers.items()):
+                if seen + self.PEER_TIMEOUT_S > now or len(peers) == 1:
+                    self._sock.sendto(data, address)
+                else:
+                    del peers[address]  # silent for a second: gone (one peer is always kept)
+        except OSError:
+            pass  # the peer went away (ECONNREFUSED / ENOENT) or its queue is full
+
+    write = send
+
+    def recv(self) -> bytes | None:
+        if not self._poller.poll(0):
+            return None
+        try:
+            data, address = self._sock.recvfrom(65535)
+        except OSError:
+            return None
+        if self._server and address:
+            self.peers[address] = time.monotonic()
+        return data or None
+
+    def wait(self, timeout_s: float, *, spin_s: float = 0.0) -> bool:
+        if spin_s > 0.0:
+            poll = self._poller.poll
+            end = time.perf_counter() + min(spin_s, timeout_s)
+            while True:
+                if poll(0):
+                    return True
+                if time.perf_counter() >= end:
+                    break
+            timeout_s -= spin_s
+        return wait_readable(self._sock.fileno(), timeout_s)
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self._sock.close()
+        if self._path is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(self._path)
+            self._path = None
+
+
+def open_transport(url: str) -> Transport:
+    """The transport of connection string ``url``: mavutil's (``udpin:``, ``udpout:``, ``tcp:``,
+    ``tcpin:``, ...) or a Unix datagram socket (``unixin:PATH``, ``unixout:PATH``)."""
+    if url.startswith(UNIX_SCHEMES):
+        return UnixDatagramTransport(url)
+    return MavutilTransport(url)
+
+
 def open_endpoint(url: str, *, sysid: int, compid: int, signing_key: bytes | None = None) -> MavEndpoint:
-    """A :class:`MavEndpoint` on the socket of mavutil connection string ``url``."""
-    return MavEndpoint(MavutilTransport(url), sysid=sysid, compid=compid, signing_key=signing_key)
+    """A :class:`MavEndpoint` on connection string ``url`` (:func:`open_transport`)."""
+    return MavEndpoint(open_transport(url), sysid=sysid, compid=compid, signing_key=signing_key)

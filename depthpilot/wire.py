@@ -359,6 +359,10 @@ HIL_SENSOR_TEMPERATURE = mavlink.HIL_SENSOR_UPDATED_TEMPERATURE
 HIL_SENSOR_RESET = mavlink.HIL_SENSOR_UPDATED_RESET
 """First message of a (re)started simulator."""
 HIL_ACTUATOR_LOCKSTEP = mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
+LOCKSTEP_MESSAGES = (mavlink.MAVLink_hil_sensor_message, mavlink.MAVLink_hil_actuator_controls_message,
+                     mavlink.MAVLink_hil_state_quaternion_message, mavlink.MAVLink_debug_float_array_message)
+"""What crosses the simulator link every exchange (the lockstep pair) or every other (ground
+truth): packed and parsed by :mod:`depthpilot.fastcodec`, bit for bit as pymavlink would."""
 
 SIM_HEARTBEAT_TYPE = (mavlink.MAV_TYPE_GENERIC, mavlink.MAV_AUTOPILOT_INVALID)
 """HEARTBEAT type and autopilot of the simulator component."""

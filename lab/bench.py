@@ -7,7 +7,7 @@ import itertools
 import math
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -326,43 +326,66 @@ def run_adaptation_soak(duration_s: float) -> dict[str, Any]:
     return result
 
 
-def run_stack_bench(duration_s: float = 60.0, realtime_s: float = 10.0,
-                    preset: str = "paper") -> dict[str, Any]:
+def run_stack_bench(duration_s: float = 60.0, realtime_s: float = 10.0, preset: str = "paper", *,
+                    runs: int = 3, transports: Sequence[str] = ("unix", "udp")) -> dict[str, Any]:
     """The headline benchmark: SITL + autopilot processes, paper trajectory, lockstep.
 
-    One run as fast as possible (``rtf``, step latency HIL_SENSOR sent -> HIL_ACTUATOR_CONTROLS
-    received, measured in the simulator) and one at ``--speed 1`` for ``realtime_s`` seconds
-    (pacing jitter: actual minus scheduled send time of each HIL_SENSOR).
+    Per simulator transport (the first is the headline, the others are reported under their
+    name): the bare round trip of the lockstep's datagrams over it (:mod:`lab.roundtrip`, the
+    floor), then ``runs`` flights as fast as possible: ``rtf`` (median, and each run),
+    ``exchange_us`` (wall time per 10 ms exchange) and its ``ratio_to_bare`` round trip (the
+    figure of merit), step latency HIL_SENSOR sent -> HIL_ACTUATOR_CONTROLS received (in the
+    simulator). Then one flight at ``--speed 1`` for ``realtime_s`` seconds on the headline
+    transport (pacing jitter: actual minus scheduled send time of each HIL_SENSOR).
     """
+    from lab.roundtrip import measure
     from lab.stack import Stack, StackConfig
 
     fly = ("--preset", preset, "--arm", "--mode", "auto", "--mission", "paper",
            "--mission-duration", str(duration_s))
-    result: dict[str, Any] = {}
-    for speed, seconds in ((0.0, duration_s), (1.0, realtime_s)):
-        cfg = StackConfig(sitl_args=("--preset", preset, "--speed", str(speed), "--duration", str(seconds),
+
+    def flight(transport: str, speed: float, seconds: float) -> dict[str, Any]:
+        cfg = StackConfig(transport=transport,
+                          sitl_args=("--preset", preset, "--speed", str(speed), "--duration", str(seconds),
                                      "--noise", "0.02", "--initial-depth", "-1"),
                           autopilot_args=fly)
         with Stack(cfg) as stack:
             stack.start()
-            summary = stack.wait_sitl(timeout_s=seconds * 10 + 60)
-        if speed == 0.0:
-            result.update({
-                "rtf": round(summary["rtf"], 1),
-                "step_latency_us_p50": round(summary["step_latency_us_p50"], 1),
-                "step_latency_us_p99": round(summary["step_latency_us_p99"], 1),
-                "preset": preset,
-                "control_rate_hz": load_preset(preset).autopilot.control_rate_hz,
-                "physics_rate_hz": summary["physics_rate_hz"],
-                "sim_s": summary["sim_s"],
-                "wall_s": round(summary["wall_s"], 3),
-                "actuator_timeouts": summary["actuator_timeouts"],
-            })
+            return stack.wait_sitl(timeout_s=seconds * 10 + 60)
+
+    result: dict[str, Any] = {"preset": preset, "transport": transports[0], "runs": runs,
+                              "control_rate_hz": load_preset(preset).autopilot.control_rate_hz}
+    for i, transport in enumerate(transports):
+        bare = measure(transport)
+        raw = measure(transport, raw=True)
+        flown = [flight(transport, 0.0, duration_s) for _ in range(runs)]
+        rtfs = [f["rtf"] for f in flown]
+        exchange_us = [f["wall_s"] * 1e6 / max(f["exchanges"], 1) for f in flown]
+        block = {
+            "rtf": round(float(np.median(rtfs)), 1),
+            "rtf_runs": [round(r, 1) for r in rtfs],
+            "exchange_us": round(float(np.median(exchange_us)), 1),
+            "bare_round_trip_us": bare["round_trip_us_mean"],
+            "raw_round_trip_us": raw["round_trip_us_mean"],
+            "ratio_to_bare": round(float(np.median(exchange_us)) / bare["round_trip_us_mean"], 2),
+            "step_latency_us_p50": round(float(np.median([f["step_latency_us_p50"] for f in flown])), 1),
+            "step_latency_us_p99": round(float(np.median([f["step_latency_us_p99"] for f in flown])), 1),
+            "wall_s": round(float(np.median([f["wall_s"] for f in flown])), 3),
+            "sim_s": flown[0]["sim_s"],
+            "physics_rate_hz": flown[0]["physics_rate_hz"],
+            "actuator_timeouts": sum(f["actuator_timeouts"] for f in flown),
+            "datagram_bytes": {"request": bare["request_bytes"], "answer": bare["answer_bytes"],
+                               "truth": bare["truth_bytes"]},
+        }
+        if i == 0:
+            result.update(block)
         else:
-            result.update({
-                "realtime_rtf": round(summary["rtf"], 4),
-                "jitter_us_p50": round(summary["jitter_us_p50"], 1),
-                "jitter_us_p99": round(summary["jitter_us_p99"], 1),
-                "realtime_step_latency_us_p99": round(summary["step_latency_us_p99"], 1),
-            })
+            result[transport] = block
+    summary = flight(transports[0], 1.0, realtime_s)
+    result.update({
+        "realtime_rtf": round(summary["rtf"], 4),
+        "jitter_us_p50": round(summary["jitter_us_p50"], 1),
+        "jitter_us_p99": round(summary["jitter_us_p99"], 1),
+        "realtime_step_latency_us_p99": round(summary["step_latency_us_p99"], 1),
+    })
     return result

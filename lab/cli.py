@@ -51,7 +51,8 @@ def _bench(args: argparse.Namespace) -> int:
     from lab.bench import run_core_bench, run_stack_bench
 
     result = (run_core_bench(args.steps) if args.fast
-              else run_stack_bench(args.duration, args.realtime_s, args.preset))
+              else run_stack_bench(args.duration, args.realtime_s, args.preset, runs=args.runs,
+                                   transports=args.transport))
     if args.soak_s > 0:
         from lab.bench import run_adaptation_soak
 
@@ -239,6 +240,9 @@ def register(sub: Any) -> None:
     b.add_argument("--preset", default="paper", choices=PRESETS,
                    help=presets_help("settings of the flown stack (the paper's ASMC + Kalman filter "
                                      "by default). "))
+    b.add_argument("--runs", type=int, default=3, help="lockstep flights per transport (median and each)")
+    b.add_argument("--transport", nargs="+", choices=("unix", "udp"), default=["unix", "udp"],
+                   help="simulator links to measure; the first is the headline (default: unix udp)")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--steps", type=int, default=20_000, help="steps per step-cost sample")
     b.add_argument("--soak-s", type=float, default=0.0,

@@ -153,7 +153,8 @@ class StackConfig:
     params_file: Path | None = None
     """Autopilot parameter file; None: a fresh one in a temporary directory."""
     transport: str = "udp"
-    """``udp`` (default) or ``tcp`` for the simulator link."""
+    """``udp`` (default), ``tcp`` or ``unix`` (a Unix datagram socket in the stack's temporary
+    directory) for the simulator link."""
     sitl_args: Sequence[str] = ()
     autopilot_args: Sequence[str] = ()
     log_dir: Path | None = None
@@ -205,10 +206,20 @@ class Stack:
         out, err = self._readers[proc.pid]
         return out.text(), err.text() if err is not None else ""
 
+    def sim_url(self, *, server: bool) -> str:
+        """The simulator link's connection string for the autopilot (``server``) or the SITL."""
+        transport = self.config.transport
+        if transport == "unix":
+            return f"{'unixin' if server else 'unixout'}:{Path(self._tmp.name) / 'sim.sock'}"
+        if transport not in ("udp", "tcp"):
+            raise ValueError(f"unknown simulator transport {transport!r}")
+        scheme = {("udp", True): "udpin", ("udp", False): "udpout", ("tcp", True): "tcpin",
+                  ("tcp", False): "tcp"}[transport, server]
+        return f"{scheme}:127.0.0.1:{self.config.sim_port}"
+
     def start_autopilot(self) -> None:
         """Start (or restart) the autopilot."""
-        scheme = "udpin" if self.config.transport == "udp" else "tcpin"
-        args = ["--sim", f"{scheme}:127.0.0.1:{self.config.sim_port}"]
+        args = ["--sim", self.sim_url(server=True)]
         if self.config.gcs_port is not None:
             args += ["--gcs", f"udpout:127.0.0.1:{self.config.gcs_port}"]
         args += ["--params-file", str(self.params_file)]
@@ -222,8 +233,7 @@ class Stack:
 
     def start_sitl(self) -> None:
         """Start (or restart) the simulator."""
-        scheme = "udpout" if self.config.transport == "udp" else "tcp"
-        args = ["--link", f"{scheme}:127.0.0.1:{self.config.sim_port}"]
+        args = ["--link", self.sim_url(server=False)]
         if self.config.monitor_port is not None:
             args += ["--monitor", f"udpout:127.0.0.1:{self.config.monitor_port}"]
         self.sitl = self._spawn("sitl", [*args, *self.config.sitl_args], "sitl")

@@ -43,6 +43,7 @@ from depthpilot.wire import (
 from sitl.config import SitlConfig
 from sitl.sim import VehicleSim
 
+_NINE_ZEROS = (0.0,) * 9
 SPIN_S = 0.002
 """Busy-poll window while waiting for the lockstep answer (s)."""
 
@@ -114,10 +115,13 @@ class SitlApp:
         self.autopilot_alive = False
         self._first = True
         self._last_heartbeat_wall = -math.inf
-        self._last_sensor_msg: Any = None
-        # One HIL_SENSOR object, refilled each period (packing is what costs; building it again
-        # each time would add ~5 us to the lockstep critical path).
-        self._sensor_msg = self.link.mav.hil_sensor_encode(0, *([0.0] * 13), 0, 0)
+        # The per-exchange messages go through precompiled encoders (depthpilot.fastcodec: the
+        # bytes pymavlink would send, ~3x cheaper); everything else through pymavlink.
+        self._sensor_out = self.link.frame_encoder(mavlink.MAVLink_hil_sensor_message)
+        self._last_sensor: tuple[Any, ...] = ()
+        self._truth_out = [(ep.frame_encoder(mavlink.MAVLink_hil_state_quaternion_message),
+                            ep.frame_encoder(mavlink.MAVLink_debug_float_array_message))
+                           for ep in (self.link, self.monitor) if ep is not None]
         self._truth_every = max(1, round(config.sensor.rate_hz / options.truth_rate_hz))
         self.stop = False
 
@@ -139,33 +143,36 @@ class SitlApp:
     def _send_sensor(self) -> int:
         sim = self.sim
         t_usec = sim.time_usec
-        sample = sim.sense()
+        pressure_pa = sim.sense_pa()  # the reading's temperature is the configured one
         fields = HIL_SENSOR_TEMPERATURE
         pressure_hpa = math.nan
         temperature = self.config.sensor.temperature_c
-        if sample is not None:
+        if pressure_pa is not None:
             fields |= HIL_SENSOR_ABS_PRESSURE
-            pressure_hpa = pressure_pa_to_wire_hpa(sample.pressure_pa)
-            temperature = sample.temperature_c
+            pressure_hpa = pressure_pa_to_wire_hpa(pressure_pa)
         if self._first:
             fields |= HIL_SENSOR_RESET
-        msg = self._sensor_msg
-        msg.time_usec, msg.abs_pressure, msg.temperature, msg.fields_updated = (
-            t_usec, pressure_hpa, temperature, fields)
-        self.link.send(msg)
-        self._last_sensor_msg = msg
+        # HIL_SENSOR in wire order: time_usec, 9 IMU floats, abs_pressure, diff_pressure,
+        # pressure_alt, temperature, fields_updated, id.
+        values = (t_usec, *_NINE_ZEROS, pressure_hpa, 0.0, 0.0, temperature, fields, 0)
+        self._sensor_out.send(*values)
+        self._last_sensor = values
         return t_usec
 
     def _send_truth(self, t_usec: int) -> None:
-        truth = self.sim.truth()
-        mav = self.link.mav
-        self._send_all(mav.hil_state_quaternion_encode(
-            t_usec, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0, 0, depth_m_to_alt_mm(truth.depth_m),
-            0, 0, rate_m_s_to_vz_cm_s(truth.heave_rate_m_s), 0, 0, 0, 0,
-            accel_m_s2_to_mg(truth.heave_accel_m_s2)))
-        data = SIM_TRUTH.encode_row((truth.depth_m, truth.heave_rate_m_s, truth.heave_accel_m_s2,
-                                     self.sim.thruster.thrust_n, self.sim.last_disturbance_n))
-        self._send_all(mav.debug_float_array_encode(t_usec, SIM_TRUTH.wire_name, SIM_TRUTH.array_id, data))
+        plant = self.sim.plant
+        depth_m, rate_m_s, accel_m_s2 = plant.depth_m, plant.heave_rate_m_s, plant.heave_accel_m_s2
+        # HIL_STATE_QUATERNION in wire order: time_usec, attitude_quaternion[4], roll/pitch/yaw
+        # speed, lat, lon, alt, vx, vy, vz, ind/true airspeed, xacc, yacc, zacc.
+        state = (t_usec, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0, depth_m_to_alt_mm(depth_m),
+                 0, 0, rate_m_s_to_vz_cm_s(rate_m_s), 0, 0, 0, 0, accel_m_s2_to_mg(accel_m_s2))
+        # DEBUG_FLOAT_ARRAY in wire order: time_usec, array_id, name, data[58].
+        row = (t_usec, SIM_TRUTH.array_id, SIM_TRUTH.wire_name,
+               *SIM_TRUTH.encode_row((depth_m, rate_m_s, accel_m_s2, self.sim.thruster.thrust_n,
+                                      self.sim.last_disturbance_n)))
+        for state_out, row_out in self._truth_out:
+            state_out.send(*state)
+            row_out.send(*row)
 
     def _take_answer(self, msg: Any, t_usec: int) -> bool:
         """Whether ``msg`` is the lockstep answer to ``t_usec``; if so, take its heave command.
@@ -189,6 +196,8 @@ class SitlApp:
     def _await_answer(self, t_usec: int, sent_ns: int) -> bool:
         """Lockstep wait for the answer to ``t_usec``; False on timeout."""
         deadline = time.perf_counter() + self.options.actuator_timeout_s
+        # Work that does not depend on the answer, done while the autopilot computes it.
+        self.sim.prepare(self.sim.ticks_per_sample)
         while True:
             for msg in self.link.poll():
                 if self._take_answer(msg, t_usec):
@@ -206,12 +215,11 @@ class SitlApp:
     def _wait_for_first_answer(self) -> None:
         """Send the t = 0 sensor message, and repeat the same bytes, until an autopilot answers."""
         t_usec = self._send_sensor()
-        last = self._last_sensor_msg
         while not self.stop:
             if self._await_answer_window(t_usec, 0.2):
                 return
             self._heartbeat(time.monotonic())
-            self.link.send(last)
+            self._sensor_out.send(*self._last_sensor)
 
     def _await_answer_window(self, t_usec: int, window_s: float) -> bool:
         deadline = time.perf_counter() + window_s

@@ -41,6 +41,8 @@ class VehicleSim:
         self._grid_ticks = max(1, round(self.physics_rate_hz))
         self._grid: StageGrid | None = None
         self._grid_params = config.plant
+        self._next_grid: StageGrid | None = None
+        """The grid after ``_grid``, built ahead by :meth:`prepare` (None: built when needed)."""
         # The disturbance value and the first tick it may change at.
         self._dist_n = 0.0
         self._dist_end = 0
@@ -70,9 +72,27 @@ class VehicleSim:
     def _new_grid(self, tick: int) -> StageGrid:
         """The stage grid of the second starting at ``tick``."""
         params = self.plant.params
-        grid = self._grid = stage_grid(params, tick, self._grid_ticks, self.physics_rate_hz)
+        grid = self._next_grid
+        if grid is None or grid.first_tick != tick or params is not self._grid_params:
+            grid = stage_grid(params, tick, self._grid_ticks, self.physics_rate_hz)
+        self._grid, self._next_grid = grid, None
         self._grid_params = params
         return grid
+
+    def prepare(self, ticks: int) -> None:
+        """Build ahead what the next :meth:`advance` of ``ticks`` will need and does not depend
+        on its command: the next stage grid, if the current one ends within those ticks.
+
+        The SITL calls it while the autopilot computes its answer, taking the grid (~0.3 ms
+        once per simulated second) off the lockstep's critical path. The grid is the one
+        :meth:`advance` would build itself (same first tick, same parameters), so results
+        are identical with or without it.
+        """
+        grid = self._grid
+        if (grid is not None and self._next_grid is None and self.tick + ticks > grid.end_tick - 1
+                and self.plant.params is self._grid_params):
+            self._next_grid = stage_grid(self._grid_params, grid.end_tick, self._grid_ticks,
+                                         self.physics_rate_hz)
 
     def advance(self, command: float, ticks: int = 1) -> None:
         """Hold the normalized thrust ``command`` for ``ticks`` physics steps."""

@@ -60,8 +60,8 @@ def _arrays(col: MavCollector) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _fly(col: MavCollector, gcs_port: int, duration_s: float, sitl_extra: tuple[str, ...] = (),
-         ) -> dict:
-    cfg = StackConfig(gcs_port=gcs_port,
+         transport: str = "udp") -> dict:
+    cfg = StackConfig(gcs_port=gcs_port, transport=transport,
                       sitl_args=(*PAPER_ARGS, "--speed", "0", "--duration", str(duration_s), *sitl_extra,
                                  *LOCKSTEP_SITL_ARGS),
                       autopilot_args=(*PAPER_ARGS, *FLY_ARGS, "--controller", "asmc",
@@ -94,9 +94,12 @@ def test_lockstep_matches_in_process_and_is_deterministic(collector: tuple[MavCo
     assert np.array_equal(ctrl[:, 1 + CTRL.index("depth_est_m")], rec.depth_est_m[idx].astype(np.float32))
     t_idx = np.searchsorted(np.round(rec.time_s * 1e6).astype(np.int64), truth[:, 0].astype(np.int64))
     assert np.array_equal(truth[:, 1], rec.depth_true_m[t_idx].astype(np.float32))
-    # Second run, same seed: identical telemetry, bit for bit.
+    # Second run, same seed, over the other simulator transport (a Unix datagram socket):
+    # identical telemetry, bit for bit.
     col.messages.clear()
-    _fly(col, port, 20.0, ("--initial-depth", "-1", "--noise", "0.02", "--seed", "0"))
+    summary = _fly(col, port, 20.0, ("--initial-depth", "-1", "--noise", "0.02", "--seed", "0"),
+                   transport="unix")
+    assert summary["actuator_timeouts"] == 0 and summary["exchanges"] == 2000
     ctrl2, truth2 = _arrays(col)
     assert not ctrl2[:, 1 + CTRL.index("failsafe")].any(), _texts(col)
     assert np.array_equal(ctrl, ctrl2, equal_nan=True) and np.array_equal(truth, truth2), _texts(col)
@@ -111,10 +114,12 @@ def _statustext(col: MavCollector, fragment: str, timeout_s: float, since: int |
     return col.wait_for(lambda m: m.get_type() == "STATUSTEXT" and fragment in m.text, timeout_s, since=since)
 
 
+@pytest.mark.parametrize("transport", ["udp", "unix"])
 def test_killing_sitl_triggers_failsafe_within_1s_and_restart_recovers(
-        collector: tuple[MavCollector, int]) -> None:
+        collector: tuple[MavCollector, int], transport: str) -> None:
+    """Over a Unix socket the restarted simulator comes from a new address, as over UDP."""
     col, port = collector
-    cfg = StackConfig(gcs_port=port, sitl_args=(*PAPER_ARGS, "--speed", "1"),
+    cfg = StackConfig(gcs_port=port, transport=transport, sitl_args=(*PAPER_ARGS, "--speed", "1"),
                       autopilot_args=(*PAPER_ARGS, *FLY_ARGS))
     with Stack(cfg) as stack:
         stack.start()
