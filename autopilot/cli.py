@@ -20,7 +20,7 @@ from autopilot.telemetry import TelemetryRates
 from depthpilot.config import ConfigError, evolve
 from depthpilot.link import LinkError
 from depthpilot.presets import PRESETS, config_document, presets_help
-from depthpilot.process import fail, on_termination
+from depthpilot.process import fail, freeze_startup_heap, on_termination
 from depthpilot.signing import SigningKeyError, load_key
 from depthpilot.wire import AUTOPILOT_SIM_URL_DEFAULT, VEHICLE_SYSID_DEFAULT, ZENOH_LISTEN_DEFAULT
 from depthpilot.zenoh_link import ZenohLinkError, vehicle_options
@@ -125,6 +125,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         app.stop = True
 
     on_termination(stop)
+    freeze_startup_heap()
     try:
         app.run()
     finally:

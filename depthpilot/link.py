@@ -82,9 +82,11 @@ class MavutilTransport:
 
     On a UDP link (not broadcast) the lockstep hot path calls the socket itself with mavutil's
     bookkeeping, which costs ~1-3 us less per datagram than going through mavutil: a receive
-    records the sender as mavutil does (``udpin`` answers every peer it heard from), a send
-    with one peer known goes straight to it (with several, mavutil's ``write`` chooses), and an
-    empty socket is found by ``poll`` rather than by a failing ``recvfrom`` (an exception, ~2 us).
+    records the sender as mavutil does (``udpin`` answers every peer it heard from), and a send
+    with one peer known goes straight to it (with several, mavutil's ``write`` chooses). A read
+    tries ``recvfrom`` first: an empty socket costs an exception (~2 us), but that read comes
+    after the datagram was handled, off the lockstep's critical path, where a ``poll`` first
+    would cost a system call on it.
     """
 
     def __init__(self, url: str) -> None:
@@ -146,11 +148,9 @@ class MavutilTransport:
                 pass
 
     def _recv_udpin(self) -> bytes | None:
-        if not self._poller.poll(0):
-            return None
         try:
             data, address = self._sock.recvfrom(mavutil.UDP_MAX_PACKET_LEN)
-        except OSError:
+        except OSError:  # BlockingIOError when empty: after the datagram, off the critical path
             return None
         conn = self.conn
         conn.clients.add(address)
@@ -164,8 +164,6 @@ class MavutilTransport:
             pass
 
     def _recv_udpout(self) -> bytes | None:
-        if not self._poller.poll(0):
-            return None
         try:
             data = self._sock.recv(mavutil.UDP_MAX_PACKET_LEN)
         except OSError:
@@ -378,8 +376,6 @@ class UnixDatagramTransport:
     write = send
 
     def recv(self) -> bytes | None:
-        if not self._poller.poll(0):
-            return None
         try:
             data, address = self._sock.recvfrom(65535)
         except OSError:

@@ -327,7 +327,8 @@ def run_adaptation_soak(duration_s: float) -> dict[str, Any]:
 
 
 def run_stack_bench(duration_s: float = 60.0, realtime_s: float = 10.0, preset: str = "paper", *,
-                    runs: int = 3, transports: Sequence[str] = ("unix", "udp")) -> dict[str, Any]:
+                    runs: int = 3, transports: Sequence[str] = ("unix", "udp"),
+                    round_trip_exchanges: int = 50_000) -> dict[str, Any]:
     """The headline benchmark: SITL + autopilot processes, paper trajectory, lockstep.
 
     Per simulator transport (the first is the headline, the others are reported under their
@@ -338,7 +339,7 @@ def run_stack_bench(duration_s: float = 60.0, realtime_s: float = 10.0, preset: 
     simulator). Then one flight at ``--speed 1`` for ``realtime_s`` seconds on the headline
     transport (pacing jitter: actual minus scheduled send time of each HIL_SENSOR).
     """
-    from lab.roundtrip import measure
+    from lab.roundtrip import measure, stall_probe
     from lab.stack import Stack, StackConfig
 
     fly = ("--preset", preset, "--arm", "--mode", "auto", "--mission", "paper",
@@ -354,10 +355,11 @@ def run_stack_bench(duration_s: float = 60.0, realtime_s: float = 10.0, preset: 
             return stack.wait_sitl(timeout_s=seconds * 10 + 60)
 
     result: dict[str, Any] = {"preset": preset, "transport": transports[0], "runs": runs,
-                              "control_rate_hz": load_preset(preset).autopilot.control_rate_hz}
+                              "control_rate_hz": load_preset(preset).autopilot.control_rate_hz,
+                              "machine_stalls": stall_probe()}
     for i, transport in enumerate(transports):
-        bare = measure(transport)
-        raw = measure(transport, raw=True)
+        bare = measure(transport, round_trip_exchanges)
+        raw = measure(transport, round_trip_exchanges, raw=True)
         flown = [flight(transport, 0.0, duration_s) for _ in range(runs)]
         rtfs = [f["rtf"] for f in flown]
         exchange_us = [f["wall_s"] * 1e6 / max(f["exchanges"], 1) for f in flown]

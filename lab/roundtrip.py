@@ -10,9 +10,11 @@ on this machine cannot beat; ``bench`` reports the real exchange time as a multi
 figure of merit, docs/benchmarks.md), since absolute times differ between machines.
 
 ``raw`` mode does the same with bare ``socket`` calls (``send``/``recv`` on connected sockets,
-``select.poll`` to spin), below even the transport classes.
+``select.poll`` to spin), below even the transport classes. The default 50,000 exchanges take
+about as long as the lockstep flight they are compared with (~0.6 s), so both meet the same
+density of the machine's own stalls (:func:`stall_probe`).
 
-    python -m lab.roundtrip --transport unix --exchanges 20000
+    python -m lab.roundtrip --transport unix --exchanges 50000
 """
 
 from __future__ import annotations
@@ -137,7 +139,35 @@ def _serve_raw(url: str, answer: bytes, exchanges: int) -> None:
             Path(where).unlink(missing_ok=True)
 
 
-def measure(transport: str = "unix", exchanges: int = 6000, *, raw: bool = False) -> dict[str, Any]:
+def stall_probe(seconds: float = 1.0, threshold_us: float = 20.0) -> dict[str, float]:
+    """How much of a busy Python loop the machine takes away: gaps > ``threshold_us`` between
+    consecutive clock reads over ``seconds`` (host interrupts, other vCPUs' work, the kernel).
+
+    On this project's 2-vCPU VMs, 2-3 % of the time in gaps of 20-500 us every ~2 ms
+    (docs/benchmarks.md); a lockstep chain of two processes meets the stalls of both.
+    """
+    clock = time.perf_counter_ns
+    limit = int(threshold_us * 1000)
+    gaps: list[int] = []
+    start = last = clock()
+    end = start + int(seconds * 1e9)
+    while last < end:
+        now = clock()
+        if now - last > limit:
+            gaps.append(now - last)
+        last = now
+    total = last - start
+    us = np.asarray(gaps, dtype=float) / 1000.0
+    return {
+        "seconds": round(total / 1e9, 3),
+        "stall_share": round(float(us.sum() * 1000.0 / total), 4),
+        "stalls_per_s": round(len(gaps) / (total / 1e9), 1),
+        "stall_us_p50": round(float(np.percentile(us, 50)), 1) if us.size else 0.0,
+        "stall_us_max": round(float(us.max()), 1) if us.size else 0.0,
+    }
+
+
+def measure(transport: str = "unix", exchanges: int = 50_000, *, raw: bool = False) -> dict[str, Any]:
     """Round trips of the lockstep's datagrams between this process and an echo child.
 
     Returns the mean and percentiles (us) of one exchange: request (+ the truth pair every other
@@ -242,7 +272,7 @@ def _client(url: str, request: bytes, truth: tuple[bytes, bytes], exchanges: int
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m lab.roundtrip", description=__doc__.split("\n\n")[0])
     p.add_argument("--transport", choices=("unix", "udp"), default="unix")
-    p.add_argument("--exchanges", type=int, default=6000)
+    p.add_argument("--exchanges", type=int, default=50_000)
     p.add_argument("--raw", action="store_true", help="bare socket calls instead of the transport classes")
     p.add_argument("--serve", metavar="URL", help=argparse.SUPPRESS)
     p.add_argument("--answer-hex", help=argparse.SUPPRESS)
@@ -250,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.serve:
         (_serve_raw if args.raw else serve)(args.serve, bytes.fromhex(args.answer_hex), args.exchanges)
         return 0
-    print(json.dumps(measure(args.transport, args.exchanges, raw=args.raw)))
+    print(json.dumps({**measure(args.transport, args.exchanges, raw=args.raw), "machine": stall_probe()}))
     return 0
 
 

@@ -44,6 +44,10 @@ from sitl.config import SitlConfig
 from sitl.sim import VehicleSim
 
 _NINE_ZEROS = (0.0,) * 9
+GRID_SAMPLES = 10
+"""Samples per stage grid (m, c on the half-tick grid): built in one exchange's wait, it costs
+~30 us every tenth exchange (a second's grid, ~0.3 ms, stalled one exchange in a hundred; one
+sample's, ~9-17 us in every wait, does not always fit in it)."""
 SPIN_S = 0.002
 """Busy-poll window while waiting for the lockstep answer (s)."""
 
@@ -106,7 +110,9 @@ class SitlApp:
         """``link`` replaces the endpoint opened from ``options.link_url`` (tests inject one)."""
         self.config = config
         self.options = options
-        self.sim = VehicleSim(config)
+        # Stage grids of ten samples, each built ahead while the autopilot computes (prepare).
+        self.sim = VehicleSim(config, grid_ticks=GRID_SAMPLES * max(1, round(config.plant.physics_rate_hz
+                                                                             / config.sensor.rate_hz)))
         self.link = link or open_endpoint(options.link_url, sysid=options.sysid, compid=SITL_COMPID)
         self.monitor = (open_endpoint(options.monitor_url, sysid=options.sysid, compid=SITL_COMPID)
                         if options.monitor_url else None)

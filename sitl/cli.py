@@ -13,7 +13,7 @@ from pathlib import Path
 from depthpilot.config import ConfigError
 from depthpilot.link import LinkError
 from depthpilot.presets import PRESETS, config_document, presets_help
-from depthpilot.process import fail, on_termination
+from depthpilot.process import fail, freeze_startup_heap, on_termination
 from depthpilot.wire import SITL_URL_DEFAULT, VEHICLE_SYSID_DEFAULT
 from sitl.app import SitlApp, SitlOptions
 from sitl.config import SitlConfig, sitl_config_from_toml
@@ -78,6 +78,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         app.stop = True
 
     on_termination(stop)
+    freeze_startup_heap()
     try:
         summary = app.run()
     finally:

@@ -25,7 +25,9 @@ from sitl.thruster import Thruster
 class VehicleSim:
     """Steps the heave channel; the thrust command is normalized in [-1, 1] (+ pushes down)."""
 
-    def __init__(self, config: SitlConfig) -> None:
+    def __init__(self, config: SitlConfig, *, grid_ticks: int | None = None) -> None:
+        """``grid_ticks``: ticks per stage grid (default: one second's). The SITL process uses ten
+        samples', each built by :meth:`prepare` while the autopilot computes (sitl.app)."""
         self.config = config
         self.plant = HeavePlant(config.plant, depth_m=config.initial_depth_m,
                                 heave_rate_m_s=config.initial_heave_rate_m_s)
@@ -38,7 +40,7 @@ class VehicleSim:
         self.ticks_per_sample = round(self.physics_rate_hz / config.sensor.rate_hz)
         self.last_disturbance_n = 0.0
         # m and c on the half-tick grid, a second of ticks at a time (built for these params).
-        self._grid_ticks = max(1, round(self.physics_rate_hz))
+        self._grid_ticks = max(1, round(self.physics_rate_hz) if grid_ticks is None else grid_ticks)
         self._grid: StageGrid | None = None
         self._grid_params = config.plant
         self._next_grid: StageGrid | None = None
@@ -83,10 +85,10 @@ class VehicleSim:
         """Build ahead what the next :meth:`advance` of ``ticks`` will need and does not depend
         on its command: the next stage grid, if the current one ends within those ticks.
 
-        The SITL calls it while the autopilot computes its answer, taking the grid (~0.3 ms
-        once per simulated second) off the lockstep's critical path. The grid is the one
-        :meth:`advance` would build itself (same first tick, same parameters), so results
-        are identical with or without it.
+        The SITL calls it while the autopilot computes its answer, taking the grid off the
+        lockstep's critical path. The grid is the one :meth:`advance` would build itself (same
+        first tick, same parameters; each grid value depends on its tick alone, whatever the
+        grid's length), so results are identical with or without it, for any ``grid_ticks``.
         """
         grid = self._grid
         if (grid is not None and self._next_grid is None and self.tick + ticks > grid.end_tick - 1

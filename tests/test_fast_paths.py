@@ -187,6 +187,33 @@ def test_advance_follows_new_plant_parameters() -> None:
     assert sim._grid is not None and sim._grid.mass_kg[0] == pytest.approx(30.0, rel=0.11)
 
 
+
+@pytest.mark.parametrize("thruster", [ThrusterParams(),
+                                      ThrusterParams(time_constant_s=0.05, rate_limit_n_s=80.0)])
+def test_grids_built_ahead_and_per_sample_change_nothing(thruster: ThrusterParams) -> None:
+    """The SITL's physics (one sample's grid, built by prepare() while the autopilot computes)
+    is the in-process runner's (a second's grid, built when needed), bit for bit, including
+    across a change of plant parameters between a prepare() and the advance()."""
+    preset = load_preset("paper")
+    sitl, _ = scenario_configs(preset, next(s for s in SCENARIOS if s.name == "fig10"))
+    sitl = dataclasses.replace(sitl, thruster=thruster)
+    reference, ahead, small = VehicleSim(sitl), VehicleSim(sitl, grid_ticks=10), VehicleSim(sitl, grid_ticks=7)
+    rng = np.random.default_rng(3)
+    for k in range(1200):  # 12 s: grid boundaries, disturbance segments, mass/drag cycles
+        command = float(rng.uniform(-1, 1))
+        if k == 700:
+            for sim in (reference, ahead, small):
+                sim.plant.params = dataclasses.replace(sim.plant.params, mass_kg=31.0, drag_kg_m=40.0)
+        if k == 699:
+            ahead.prepare(10)  # built for the old parameters: must be thrown away at k = 700
+        elif k != 700:
+            ahead.prepare(10)
+        for sim in (reference, ahead, small):
+            sim.advance(command, 10)
+        states = [(s.tick, s.plant.depth_m, s.plant.heave_rate_m_s, s.plant.heave_accel_m_s2,
+                   s.thruster.thrust_n) for s in (reference, ahead, small)]
+        assert states[0] == states[1] == states[2], k
+
 # --- disturbance segments ---------------------------------------------------------------------
 
 

@@ -1,0 +1,52 @@
+"""The lockstep benchmark tools run and report what docs/benchmarks.md reads from them (short runs)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from lab.bench import run_stack_bench
+from lab.bench_ab import fly
+from lab.lockstep_profile import profile
+from lab.roundtrip import stall_probe
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.timeout(120)
+def test_stack_bench_reports_rtf_and_its_ratio_to_the_bare_round_trip() -> None:
+    result = run_stack_bench(3.0, 0.5, "paper", runs=2, transports=("unix", "udp"), round_trip_exchanges=2000)
+    for block in (result, result["udp"]):
+        assert len(block["rtf_runs"]) == 2 and block["actuator_timeouts"] == 0
+        assert block["rtf"] > 1.0  # lockstep runs faster than real time even on a loaded machine
+        # The ratio is what it says: the exchange time over the bare round trip of the same sizes.
+        ratio = block["exchange_us"] / block["bare_round_trip_us"]
+        assert block["ratio_to_bare"] == pytest.approx(ratio, rel=0.01)
+        assert block["exchange_us"] > block["bare_round_trip_us"] > 0
+        assert block["datagram_bytes"] == {"request": 74, "answer": 93, "truth": [75, 52]}
+    assert result["transport"] == "unix" and result["sim_s"] == pytest.approx(2.99, abs=0.011)
+    assert 0.0 <= result["machine_stalls"]["stall_share"] < 1.0
+    assert result["realtime_rtf"] == pytest.approx(1.0, abs=0.2)
+
+
+@pytest.mark.timeout(120)
+def test_lockstep_profile_times_both_processes() -> None:
+    result = profile("paper", "unix", 2.0)
+    assert result["exchanges"] == 200
+    sitl, ap = result["sitl"], result["ap"]
+    assert sitl["physics: 10 RK4 ticks"]["calls_per_exchange"] == pytest.approx(1.0, abs=0.01)
+    assert sitl["sensor: sample, pack, send HIL_SENSOR"]["calls_per_exchange"] == pytest.approx(1.0, abs=0.01)
+    step = ap["control step: estimator, trajectory, controller"]
+    assert step["calls_per_exchange"] == pytest.approx(1.0, abs=0.02)
+    assert ap["pack, send HIL_ACTUATOR_CONTROLS"]["calls_per_exchange"] == pytest.approx(1.0, abs=0.02)
+    assert "send (system call)" in sitl and "send (system call)" in ap
+    assert result["exchange_us"]["median"] > 0
+
+
+@pytest.mark.timeout(60)
+def test_ab_flight_and_stall_probe() -> None:
+    summary = fly(REPO, "unix", "paper", 1.0)
+    assert summary["exchanges"] == 100 and summary["rtf"] > 1.0
+    probe = stall_probe(0.05)
+    assert probe["seconds"] == pytest.approx(0.05, abs=0.01) and probe["stall_share"] < 1.0
