@@ -94,6 +94,7 @@ IDLE_STATE_EVERY_S = 1.0
 """While the simulator link is lost: SYS_STATUS, MISSION_CURRENT and CURRENT_MODE every second."""
 
 _OTHER_CHANNELS = (0.0,) * (ACTUATOR_CHANNELS - 1)
+SENSOR_ID = mavlink.MAVLINK_MSG_ID_HIL_SENSOR
 assert HEAVE_CHANNEL == 0, "_send_answer puts the heave command first"
 
 SPIN_S = 0.001
@@ -239,22 +240,42 @@ class AutopilotApp:
     # -- simulator link --------------------------------------------------------------------------
 
     def _on_hil_sensor(self, msg: Any) -> None:
-        t_usec = int(msg.time_usec)
+        self._on_sensor(int(msg.time_usec), msg.fields_updated, msg.abs_pressure, msg.temperature)
+
+    def _on_sensor_fields(self, values: tuple[Any, ...]) -> None:
+        """HIL_SENSOR from its wire-order fields (the lockstep's hot path: no message object)."""
+        self._note_sim_time(values[0])
+        self._on_sensor(values[0], values[14], values[10], values[13])
+
+    def _note_sim_time(self, time_usec: int) -> None:
+        """A HIL_SENSOR arrived: the simulator's speed (for busy-polling) and the link is up."""
+        now = time.monotonic()
+        if self._last_sim_wall is not None and self._last_time_usec is not None:
+            # Simulated seconds per wall second over the last messages: > 2 means lockstep
+            # flat out, where busy-polling pays; ~1 means real time, where it only burns CPU.
+            sim_gap_s = max(0.0, usec_to_s(time_usec - self._last_time_usec))
+            ratio = min(sim_gap_s / max(now - self._last_sim_wall, 1e-6), 1000.0)
+            self._sim_speed += 0.1 * (ratio - self._sim_speed)
+        self._last_sim_wall = now
+        if self._link_lost:
+            self._link_lost = False
+
+    def _on_sensor(self, t_usec: int, fields_updated: int, abs_pressure: float, temperature: float) -> None:
         if t_usec > MAX_HIL_TIME_USEC:
             self.invalid_samples += 1  # not a time: dropped whole, unanswered (docs/protocol.md)
             return
-        if (msg.fields_updated & HIL_SENSOR_RESET and self._last_time_usec is not None) or (
+        if (fields_updated & HIL_SENSOR_RESET and self._last_time_usec is not None) or (
                 self._last_time_usec is not None and t_usec < self._last_time_usec):
             self.time_resets += 1  # a simulator restart: estimator and telemetry start over
             self.core.reset_time()
             self.telemetry.reset()
             self._next_control_usec = None
         self._last_time_usec = t_usec
-        if msg.fields_updated & HIL_SENSOR_ABS_PRESSURE:
-            if 0.0 <= msg.abs_pressure <= MAX_PRESSURE_HPA:  # False for NaN
-                self._pending_pressure_pa = wire_hpa_to_pressure_pa(msg.abs_pressure)
-                if TEMPERATURE_RANGE_C[0] <= msg.temperature <= TEMPERATURE_RANGE_C[1]:
-                    self._pending_temperature_c = float(msg.temperature)
+        if fields_updated & HIL_SENSOR_ABS_PRESSURE:
+            if 0.0 <= abs_pressure <= MAX_PRESSURE_HPA:  # False for NaN
+                self._pending_pressure_pa = wire_hpa_to_pressure_pa(abs_pressure)
+                if TEMPERATURE_RANGE_C[0] <= temperature <= TEMPERATURE_RANGE_C[1]:
+                    self._pending_temperature_c = float(temperature)
             else:
                 self.invalid_samples += 1  # dropped: as if no sample came (the failsafe watches)
         step = None
@@ -289,16 +310,7 @@ class AutopilotApp:
     def _on_sim_message(self, msg: Any) -> None:
         mtype = msg.get_type()
         if mtype == "HIL_SENSOR":
-            now = time.monotonic()
-            if self._last_sim_wall is not None and self._last_time_usec is not None:
-                # Simulated seconds per wall second over the last messages: > 2 means lockstep
-                # flat out, where busy-polling pays; ~1 means real time, where it only burns CPU.
-                sim_gap_s = max(0.0, usec_to_s(msg.time_usec - self._last_time_usec))
-                ratio = min(sim_gap_s / max(now - self._last_sim_wall, 1e-6), 1000.0)
-                self._sim_speed += 0.1 * (ratio - self._sim_speed)
-            self._last_sim_wall = now
-            if self._link_lost:
-                self._link_lost = False
+            self._note_sim_time(msg.time_usec)
             self._on_hil_sensor(msg)
         elif mtype == "HIL_STATE_QUATERNION" or (
                 mtype == "DEBUG_FLOAT_ARRAY" and msg.name == SIM_TRUTH.name):
@@ -318,13 +330,15 @@ class AutopilotApp:
             self._next_boot_warning = now + BOOT_WARNING_EVERY_S
         # Busy-poll only when the simulator runs much faster than real time (lockstep flat out).
         self.sim.wait(timeout_s, spin_s=SPIN_S if self._sim_speed > 2.0 else 0.0)
-        for msg in self.sim.poll():
+        next_item = self.sim.next_item
+        while (item := next_item(SENSOR_ID)) is not None:
             try:
-                self._on_sim_message(msg)
+                if type(item) is tuple:  # a HIL_SENSOR's fields (the hot path)
+                    self._on_sensor_fields(item)
+                else:
+                    self._on_sim_message(item)
             except Exception as exc:  # never fatal: count, announce, answer (module docstring)
-                self._fault(msg, exc)
-                if msg.get_type() == "HIL_SENSOR":
-                    self._answer_zero_thrust(msg)
+                self._sim_fault(item, exc)
         # Judged after reading the link: time this process spent elsewhere (ground requests, the
         # scheduler) with samples already waiting is not a silent simulator.
         if (self._last_sim_wall is not None and not self._link_lost
@@ -379,10 +393,11 @@ class AutopilotApp:
 
     # -- faults: the last net under the per-field validation -----------------------------------------
 
-    def _fault(self, msg: Any, exc: Exception) -> None:
+    def _fault(self, msg: Any, exc: Exception, *, what: str | None = None) -> None:
         self.faults += 1
         self.last_fault = exc
-        what = msg.get_type() if msg is not None else "mission timer"
+        if what is None:
+            what = msg.get_type() if msg is not None else "mission timer"
         LOG.exception("internal error handling %s (fault %d)", what, self.faults, exc_info=exc)
         now = time.monotonic()
         if now - self._last_fault_text >= FAULT_TEXT_EVERY_S:
@@ -391,11 +406,21 @@ class AutopilotApp:
             with contextlib.suppress(Exception):
                 self.publish(self.mav.statustext_encode(Severity.CRITICAL, statustext_bytes(text)))
 
-    def _answer_zero_thrust(self, msg: Any) -> None:
+    def _sim_fault(self, item: Any, exc: Exception) -> None:
+        """Handling a simulator message raised: count it, and answer a HIL_SENSOR with zero thrust."""
+        if type(item) is tuple:
+            self._fault(None, exc, what="HIL_SENSOR")
+            self._answer_zero_thrust(item[0])
+            return
+        self._fault(item, exc)
+        if item.get_type() == "HIL_SENSOR":
+            self._answer_zero_thrust(item.time_usec)
+
+    def _answer_zero_thrust(self, time_usec: Any) -> None:
         """The lockstep answer of a HIL_SENSOR whose handling failed: zero thrust for this period."""
         with contextlib.suppress(Exception):
             self.command = 0.0
-            self._send_answer(int(msg.time_usec), 0.0)
+            self._send_answer(int(time_usec), 0.0)
 
     def _send_answer(self, t_usec: int, command: float) -> None:
         """HIL_ACTUATOR_CONTROLS for ``t_usec``: ``command`` on the heave channel, the rest 0."""

@@ -150,6 +150,33 @@ class FrameDecoder:
     def __init__(self, msg_classes: Iterable[type[mavlink.MAVLink_message]]) -> None:
         self._specs = {cls.id: _Spec(cls) for cls in msg_classes}
 
+    def values(self, data: bytes | bytearray, mav: mavlink.MAVLink,
+               msgid: int) -> tuple[Any, ...] | None:
+        """The payload fields (wire order, as the type's struct unpacks them) if ``data`` is
+        exactly one whole, valid, unsigned MAVLink 2 frame of ``msgid`` and ``mav`` verifies no
+        signatures; else None and nothing changed. No message object is built (the lockstep's
+        own message, read where only its fields are used); ``mav``'s receive counters are kept
+        as :meth:`take` keeps them. The caller counts the frame's sequence number."""
+        n = len(data)
+        if (n < _V2_MIN_FRAME or data[0] != _MAGIC_V2 or data[2] or data[1] + _V2_MIN_FRAME != n
+                or (data[7] | data[8] << 8 | data[9] << 16) != msgid):
+            return None
+        spec = self._specs.get(msgid)
+        if (spec is None or mav.signing.secret_key is not None or mav.callback is not None
+                or mavlink.MAVLINK_IGNORE_CRC):
+            return None
+        crc_at = n - 2
+        crc = data[crc_at] | data[crc_at + 1] << 8
+        if _mcrf4xx(spec.crc_extra, _mcrf4xx(data[1:crc_at], _X25_INIT)) != crc:
+            return None
+        plen = n - _V2_MIN_FRAME
+        values = (spec.unpack_from(data, 10) if plen >= spec.size
+                  else spec.unpack(bytes(data[10:crc_at]) + bytes(spec.size - plen)))
+        mav.total_packets_received += 1
+        mav.total_bytes_received += n
+        mav.expected_length = _V2_MIN_FRAME
+        return values  # type: ignore[no-any-return]
+
     def take(self, data: bytes | bytearray, mav: mavlink.MAVLink) -> tuple[list[Any], int]:
         """The messages of the valid known frames at the start of ``data``, and where they end.
 

@@ -114,6 +114,18 @@ class FrameParser:
         mav.buf_index = 0
         mav.expected_length = 8
 
+    def values(self, data: bytes | bytearray, msgid: int) -> tuple[Any, ...] | None:
+        """The wire-order payload fields of ``data`` if it is one whole valid unsigned frame of
+        lockstep message ``msgid`` (:meth:`FrameDecoder.values
+        <depthpilot.fastcodec.FrameDecoder.values>`), counted as :meth:`parse` counts it; else
+        None, nothing counted (hand ``data`` to :meth:`parse`)."""
+        if self._fast is None or self.mav.buf_index != len(self.mav.buf):
+            return None
+        values = self._fast.values(data, self.mav, msgid)
+        if values is not None:
+            self.counter.add(data[5], data[6], data[4])
+        return values
+
     def parse(self, data: bytes | bytearray) -> list[Any]:
         """Messages in ``data`` (one datagram, or the next stream chunk), valid ones only."""
         mav = self.mav

@@ -288,6 +288,23 @@ class MavEndpoint:
                 return
             pending.extend(parse(data))
 
+    def next_item(self, msgid: int) -> tuple[Any, ...] | Any | None:
+        """The next thing received, for a loop that reads one message type on its hot path: the
+        wire-order fields (a tuple) of a datagram that is exactly one valid frame of ``msgid``
+        (no message object built: :meth:`FrameParser.values`), else the next valid message (as
+        :meth:`poll` yields them), or None when nothing is waiting. Shares :meth:`poll`'s queue."""
+        pending = self._pending
+        while True:
+            if pending:
+                return pending.popleft()
+            data = self.transport.recv()
+            if data is None:
+                return None
+            values = self.parser.values(data, msgid)
+            if values is not None:
+                return values
+            pending.extend(self.parser.parse(data))
+
     def close(self) -> None:
         self.transport.close()
 

@@ -44,10 +44,12 @@ from sitl.config import SitlConfig
 from sitl.sim import VehicleSim
 
 _NINE_ZEROS = (0.0,) * 9
-GRID_SAMPLES = 10
-"""Samples per stage grid (m, c on the half-tick grid): built in one exchange's wait, it costs
-~30 us every tenth exchange (a second's grid, ~0.3 ms, stalled one exchange in a hundred; one
-sample's, ~9-17 us in every wait, does not always fit in it)."""
+ANSWER_ID = mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
+GRID_SAMPLES = 2
+"""Samples per stage grid (m, c on the half-tick grid), each built while the autopilot computes
+(``VehicleSim.prepare``): two samples' grid is built in the exchanges that send no ground truth
+(truth goes every other exchange at 50 Hz), so no wait holds both. A second's grid (~0.2-0.3 ms)
+stalled one exchange in a hundred; ten samples' (~30-80 us) one in ten (docs/benchmarks.md)."""
 SPIN_S = 0.002
 """Busy-poll window while waiting for the lockstep answer (s)."""
 
@@ -110,7 +112,7 @@ class SitlApp:
         """``link`` replaces the endpoint opened from ``options.link_url`` (tests inject one)."""
         self.config = config
         self.options = options
-        # Stage grids of ten samples, each built ahead while the autopilot computes (prepare).
+        # Stage grids of GRID_SAMPLES samples, each built ahead while the autopilot computes.
         self.sim = VehicleSim(config, grid_ticks=GRID_SAMPLES * max(1, round(config.plant.physics_rate_hz
                                                                              / config.sensor.rate_hz)))
         self.link = link or open_endpoint(options.link_url, sysid=options.sysid, compid=SITL_COMPID)
@@ -199,14 +201,27 @@ class SitlApp:
             self.stats.faults += 1
             return False
 
+    def _take_answer_fields(self, values: tuple[Any, ...], t_usec: int) -> bool:
+        """:meth:`_take_answer` on HIL_ACTUATOR_CONTROLS' wire-order fields (time_usec, flags,
+        controls[16], mode), as the lockstep's hot path reads them (``MavEndpoint.next_item``)."""
+        if values[0] != t_usec:
+            return False
+        raw = values[2 + HEAVE_CHANNEL]
+        if not -1.0 <= raw <= 1.0:  # also NaN
+            self.stats.invalid_controls += 1
+        self.command = wire_control_to_normalized(raw)
+        return True
+
     def _await_answer(self, t_usec: int, sent_ns: int) -> bool:
         """Lockstep wait for the answer to ``t_usec``; False on timeout."""
         deadline = time.perf_counter() + self.options.actuator_timeout_s
         # Work that does not depend on the answer, done while the autopilot computes it.
         self.sim.prepare(self.sim.ticks_per_sample)
+        next_item = self.link.next_item
         while True:
-            for msg in self.link.poll():
-                if self._take_answer(msg, t_usec):
+            while (item := next_item(ANSWER_ID)) is not None:
+                if (self._take_answer_fields(item, t_usec) if type(item) is tuple
+                        else self._take_answer(item, t_usec)):
                     self.stats.latencies_ns.append(time.perf_counter_ns() - sent_ns)
                     return True
             remaining = deadline - time.perf_counter()

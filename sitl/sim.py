@@ -26,7 +26,7 @@ class VehicleSim:
     """Steps the heave channel; the thrust command is normalized in [-1, 1] (+ pushes down)."""
 
     def __init__(self, config: SitlConfig, *, grid_ticks: int | None = None) -> None:
-        """``grid_ticks``: ticks per stage grid (default: one second's). The SITL process uses ten
+        """``grid_ticks``: ticks per stage grid (default: one second's). The SITL process uses two
         samples', each built by :meth:`prepare` while the autopilot computes (sitl.app)."""
         self.config = config
         self.plant = HeavePlant(config.plant, depth_m=config.initial_depth_m,

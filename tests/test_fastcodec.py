@@ -305,3 +305,33 @@ def test_endpoint_frame_encoder_shares_the_link_sequence() -> None:
     parser = FrameParser(encoder(0, 0))
     seqs = [m.get_seq() for frame in transport.sent for m in parser.parse(frame)]
     assert seqs == [0, 1, 2] and parser.lost_frames == 0
+
+
+def test_values_are_the_decoded_fields_or_none_with_nothing_counted() -> None:
+    """FrameParser.values: the struct-order fields of exactly one whole valid unsigned frame of the
+    type asked for, counted as parse() counts it; anything else None with nothing changed, so
+    parse() then sees it as it would have. A signing parser takes nothing this way."""
+    rng = random.Random(21)
+    for key in (None, KEY):
+        ours, ref = _parser_pair(datagrams=True, key=key)
+        taken = 0
+        for frame in _frames(rng, 600, key=None):
+            data = frame if rng.random() < 0.7 else _damage(rng, frame)
+            if rng.random() < 0.1:
+                data = data + frame  # two frames in one datagram
+            cls = rng.choice(LOCKSTEP_MESSAGES)
+            values = ours.values(data, cls.id)
+            if values is None:
+                _feed(ours, ref, data)  # parse() on both: the same messages, the same counts
+                continue
+            taken += 1
+            (msg,) = ref.parse(data)
+            assert msg.get_msgId() == cls.id
+            wire = [getattr(msg, f"_{name}_raw", getattr(msg, name)) for name in cls.ordered_fieldnames]
+            raw = [v.rstrip(b"\0") if isinstance(v, bytes) else v for v in values]  # as the struct gives them
+            assert _same(raw, [v for w in wire for v in (w if isinstance(w, list) else [w])])
+            _assert_same_parsers(ours, ref)
+        if key is not None:
+            assert taken == 0
+        else:
+            assert taken > 40, taken  # a quarter of the intact frames are of the type asked for
