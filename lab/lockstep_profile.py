@@ -33,12 +33,14 @@ SITL_PARTS = [
     ("sitl.app", "SitlApp", "_send_sensor", "sensor: sample, pack, send HIL_SENSOR"),
     ("sitl.app", "SitlApp", "_send_truth", "truth: pack, send HIL_STATE_QUATERNION + DEBUG_FLOAT_ARRAY"),
     ("sitl.sim", "VehicleSim", "prepare", "next stage grid (while waiting)"),
-    ("depthpilot.frames", "FrameParser", "parse", "parse HIL_ACTUATOR_CONTROLS"),
-    ("sitl.app", "SitlApp", "_take_answer", "take the answer's heave command"),
+    ("depthpilot.frames", "FrameParser", "values", "read HIL_ACTUATOR_CONTROLS' fields (no message object)"),
+    ("sitl.app", "SitlApp", "_take_answer_fields", "take the answer's heave command"),
+    ("depthpilot.frames", "FrameParser", "parse", "parse any other message (pymavlink objects)"),
     ("sitl.sim", "VehicleSim", "advance", "physics: 10 RK4 ticks"),
 ]
 AUTOPILOT_PARTS = [
-    ("depthpilot.frames", "FrameParser", "parse", "parse (HIL_SENSOR, and the truth pair)"),
+    ("depthpilot.frames", "FrameParser", "values", "read HIL_SENSOR's fields (no message object)"),
+    ("depthpilot.frames", "FrameParser", "parse", "parse the ground-truth pair (after the answer)"),
     ("autopilot.app", "AutopilotApp", "_on_sensor", "handle HIL_SENSOR (inclusive: step, answer, rest)"),
     ("autopilot.supervisor", "DepthAutopilot", "step", "control step: estimator, trajectory, controller"),
     ("autopilot.app", "AutopilotApp", "_send_answer", "pack, send HIL_ACTUATOR_CONTROLS"),

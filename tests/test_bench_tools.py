@@ -50,3 +50,13 @@ def test_ab_flight_and_stall_probe() -> None:
     assert summary["exchanges"] == 100 and summary["rtf"] > 1.0
     probe = stall_probe(0.05)
     assert probe["seconds"] == pytest.approx(0.05, abs=0.01) and probe["stall_share"] < 1.0
+
+
+def test_codec_bench_compares_both_codecs_on_every_lockstep_message() -> None:
+    from lab.bench_codec import SAMPLES, run
+
+    result = run(200)
+    assert set(result) == {cls.msgname for cls, _ in SAMPLES}
+    assert [r["bytes"] for r in result.values()] == [74, 93, 75, 52]
+    for r in result.values():
+        assert all(v > 0 for v in r.values())
