@@ -62,26 +62,11 @@ class FrameEncoder:
         self._msgid_low, self._msgid_high = msg_class.id & 0xFFFF, msg_class.id >> 16
         self._crc_extra = bytes([msg_class.crc_extra])
 
-    def frame(self, *values: Any) -> bytes:
-        """The frame ``mav.send`` would write now for these values (``mav`` is not changed)."""
+    def send(self, *values: Any) -> None:
+        """Pack and write one message: the frame ``mav.send(msg)`` would write, with the same
+        effect on ``mav`` (sequence number, counters, signing timestamp)."""
         mav = self.mav
         payload = self._pack(*values).rstrip(b"\0") or b"\0"  # MAVLink 2: trailing zeros go, one stays
-        signing = mav.signing
-        signed = signing.sign_outgoing
-        head = _HEADER_AFTER_MAGIC.pack(len(payload), _SIGNED if signed else 0, 0, mav.seq, mav.srcSystem,
-                                        mav.srcComponent, self._msgid_low, self._msgid_high)
-        crc = _mcrf4xx(self._crc_extra, _mcrf4xx(payload, _mcrf4xx(head, _X25_INIT)))
-        frame = b"\xfd" + head + payload + crc.to_bytes(2, "little")
-        if signed:
-            frame += _SIGN_HEAD.pack(signing.link_id, signing.timestamp)[:7]
-            frame += hashlib.sha256(signing.secret_key + frame).digest()[:6]
-        return frame
-
-    def send(self, *values: Any) -> None:
-        """Pack and write one message, as ``mav.send(msg)`` does (:meth:`frame`, inlined: the
-        lockstep hot path)."""
-        mav = self.mav
-        payload = self._pack(*values).rstrip(b"\0") or b"\0"
         signing = mav.signing
         signed = signing.sign_outgoing
         head = _HEADER_AFTER_MAGIC.pack(len(payload), _SIGNED if signed else 0, 0, mav.seq, mav.srcSystem,

@@ -16,6 +16,7 @@ import errno
 import os
 import select
 import socket
+import stat
 import time
 from collections.abc import Iterator
 from typing import Any, Protocol
@@ -75,6 +76,21 @@ def wait_readable(fd: int, timeout_s: float, spin_s: float = 0.0) -> bool:
     except (OSError, ValueError):
         return False
     return bool(readable)
+
+
+def spin_then_wait(poller: select.poll, fd: int, timeout_s: float, spin_s: float) -> bool:
+    """:func:`wait_readable` with the busy-poll done by ``poller`` (registered on ``fd``): a
+    ``poll(0)`` is about half a ``select`` on this class of VM, and spinning is what lockstep does."""
+    if spin_s > 0.0:
+        poll = poller.poll
+        end = time.perf_counter() + min(spin_s, timeout_s)
+        while True:
+            if poll(0):
+                return True
+            if time.perf_counter() >= end:
+                break
+        timeout_s -= spin_s
+    return wait_readable(fd, timeout_s)
 
 
 class MavutilTransport:
@@ -180,16 +196,7 @@ class MavutilTransport:
     def wait(self, timeout_s: float, *, spin_s: float = 0.0) -> bool:
         if not self.datagrams:  # a TCP link may reconnect on another descriptor
             return wait_readable(self.fileno(), timeout_s, spin_s)
-        if spin_s > 0.0:
-            poll = self._poller.poll
-            end = time.perf_counter() + min(spin_s, timeout_s)
-            while True:
-                if poll(0):
-                    return True
-                if time.perf_counter() >= end:
-                    break
-            timeout_s -= spin_s
-        return wait_readable(self.fileno(), timeout_s)
+        return spin_then_wait(self._poller, self.fileno(), timeout_s, spin_s)
 
     def close(self) -> None:
         with contextlib.suppress(OSError):
@@ -357,11 +364,17 @@ class UnixDatagramTransport:
         except OSError as exc:
             if exc.errno != errno.EADDRINUSE:
                 raise
+            # Replaced only if it is a socket file nobody is bound to (what a killed autopilot
+            # leaves): any other file, and a socket someone serves (datagram or stream), is refused.
+            if not stat.S_ISSOCK(os.lstat(path).st_mode):
+                raise OSError(errno.EEXIST, f"{path} exists and is not a socket") from None
             probe = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
             try:
-                probe.connect(path)  # someone is bound there: refuse
-            except OSError:
-                os.unlink(path)  # a file left by a process that died
+                probe.connect(path)
+            except OSError as refused:
+                if refused.errno != errno.ECONNREFUSED:
+                    raise exc from None  # e.g. EPROTOTYPE: a live stream socket
+                os.unlink(path)
                 self._sock.bind(path)
             else:
                 raise
@@ -372,23 +385,30 @@ class UnixDatagramTransport:
         return self._sock.fileno()
 
     def send(self, data: bytes | bytearray) -> None:
-        try:
-            if not self._server:
-                self._sock.sendto(data, self._destination)
-                return
-            peers = self.peers
-            if len(peers) == 1:
-                for address in peers:
-                    self._sock.sendto(data, address)
-                return
-            now = time.monotonic()
-            for address, seen in list(peers.items()):
-                if seen + self.PEER_TIMEOUT_S > now or len(peers) == 1:
-                    self._sock.sendto(data, address)
-                else:
-                    del peers[address]  # silent for a second: gone (one peer is always kept)
-        except OSError:
-            pass  # the peer went away (ECONNREFUSED / ENOENT) or its queue is full
+        sock = self._sock
+        if not self._server:
+            try:  # noqa: SIM105 (the lockstep critical path)
+                sock.sendto(data, self._destination)
+            except OSError:
+                pass  # no server (yet), or its queue is full
+            return
+        peers = self.peers
+        if len(peers) == 1:
+            for address in peers:
+                try:  # noqa: SIM105
+                    sock.sendto(data, address)
+                except OSError:
+                    pass
+            return
+        now = time.monotonic()
+        for address, seen in list(peers.items()):
+            if seen + self.PEER_TIMEOUT_S > now or len(peers) == 1:
+                try:  # noqa: SIM105 (one dead or full peer must not cost the others their datagram)
+                    sock.sendto(data, address)
+                except OSError:
+                    pass
+            else:
+                del peers[address]  # silent for a second: gone (one peer is always kept)
 
     write = send
 
@@ -402,16 +422,7 @@ class UnixDatagramTransport:
         return data or None
 
     def wait(self, timeout_s: float, *, spin_s: float = 0.0) -> bool:
-        if spin_s > 0.0:
-            poll = self._poller.poll
-            end = time.perf_counter() + min(spin_s, timeout_s)
-            while True:
-                if poll(0):
-                    return True
-                if time.perf_counter() >= end:
-                    break
-            timeout_s -= spin_s
-        return wait_readable(self._sock.fileno(), timeout_s)
+        return spin_then_wait(self._poller, self._sock.fileno(), timeout_s, spin_s)
 
     def close(self) -> None:
         with contextlib.suppress(OSError):

@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import statistics
 import subprocess
 import sys
@@ -22,7 +21,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from lab.stack import free_udp_port
+from lab.stack import free_udp_port, stop_process
 
 
 def fly(tree: Path, transport: str, preset: str, duration_s: float = 60.0) -> dict[str, Any]:
@@ -45,12 +44,7 @@ def fly(tree: Path, transport: str, preset: str, duration_s: float = 60.0) -> di
                             "--stats", f"{tmp}/stats.json"],
                            env=env, cwd=tree, stdout=devnull, stderr=devnull, check=True, timeout=600)
         finally:
-            ap.send_signal(signal.SIGINT)
-            try:
-                ap.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                ap.kill()
-                ap.wait()
+            stop_process(ap, timeout_s=30.0)
         return dict(json.loads(Path(tmp, "stats.json").read_text()))
 
 

@@ -18,7 +18,6 @@ import collections
 import functools
 import json
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -112,7 +111,7 @@ def _stats(ns: list[int], per_exchange: float) -> dict[str, float]:
 
 def profile(preset: str = "paper", transport: str = "unix", duration_s: float = 60.0) -> dict[str, Any]:
     """One instrumented lockstep flight; per-part costs of both processes and the exchange."""
-    from lab.stack import free_udp_port
+    from lab.stack import free_udp_port, stop_process
 
     with tempfile.TemporaryDirectory(prefix="depthpilot-prof-") as tmp:
         d = Path(tmp)
@@ -134,12 +133,7 @@ def profile(preset: str = "paper", transport: str = "unix", duration_s: float = 
                             "-1", "--stats", str(d / "stats.json")],
                            env=env, stdout=devnull, stderr=devnull, check=True, timeout=600)
         finally:
-            ap.send_signal(signal.SIGINT)
-            try:
-                ap.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                ap.kill()
-                ap.wait()
+            stop_process(ap, timeout_s=30.0)
         summary = json.loads((d / "stats.json").read_text())
         # From the first lockstep send on (the handshake's wait for the autopilot is not an exchange).
         cycles = np.diff(np.asarray(json.loads((d / "sitl.cycles.json").read_text())[1:], dtype=float)) / 1000.0

@@ -105,19 +105,32 @@ def serve(url: str, answer: bytes, exchanges: int) -> None:
         link.close()
 
 
-def _serve_raw(url: str, answer: bytes, exchanges: int) -> None:
-    """:func:`serve` on a bare socket: connected after the first request, ``poll`` to spin."""
+def _raw_socket(url: str) -> tuple[socket.socket, select.poll]:
+    """A bare non-blocking datagram socket for ``unixin``/``udpin`` (bound) or ``unixout``/``udpout``
+    (connected; a Unix client autobinds so that it can be answered), and a poller on it."""
     scheme, _, where = url.partition(":")
-    if scheme == "unixin":
-        sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-        sock.bind(where)
-    else:
+    family = socket.AF_UNIX if scheme.startswith("unix") else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_DGRAM)
+    address: Any = where
+    if family == socket.AF_INET:
         host, port = where.rsplit(":", 1)
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        sock.bind((host, int(port)))
+        address = (host, int(port))
+    if scheme.endswith("in"):
+        sock.bind(address)
+    else:
+        if family == socket.AF_UNIX:
+            sock.bind("")
+        sock.connect(address)
     sock.setblocking(False)
     poller = select.poll()
     poller.register(sock.fileno(), select.POLLIN)
+    return sock, poller
+
+
+def _serve_raw(url: str, answer: bytes, exchanges: int) -> None:
+    """:func:`serve` on a bare socket: connected after the first request, ``poll`` to spin."""
+    scheme, _, where = url.partition(":")
+    sock, poller = _raw_socket(url)
     print("ready", flush=True)
     connected = False
     answered = 0
@@ -208,18 +221,7 @@ def measure(transport: str = "unix", exchanges: int = 50_000, *, raw: bool = Fal
 def _client(url: str, request: bytes, truth: tuple[bytes, bytes], exchanges: int, *, raw: bool) -> list[int]:
     """Send, wait for the answer, repeat; per-exchange wall times (ns), the handshake excluded."""
     if raw:
-        scheme, _, where = url.partition(":")
-        if scheme == "unixout":
-            sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-            sock.bind("")
-            sock.connect(where)
-        else:
-            host, port = where.rsplit(":", 1)
-            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            sock.connect((host, int(port)))
-        sock.setblocking(False)
-        poller = select.poll()
-        poller.register(sock.fileno(), select.POLLIN)
+        sock, poller = _raw_socket(url)
 
         def send(data: bytes) -> None:
             sock.send(data)

@@ -175,3 +175,44 @@ def test_bare_round_trip_exchanges_the_lockstep_datagram_sizes(transport: str, r
     assert result["exchanges"] == 300 and result["request_bytes"] == 74 and result["answer_bytes"] == 93
     # A loopback round trip between two spinning Python processes: microseconds, not a wake-up.
     assert 1.0 < result["round_trip_us_p50"] < 1000.0
+
+
+def test_unix_server_never_replaces_a_file_or_a_live_stream_socket(tmp_path: Path) -> None:
+    """Only a socket file nobody is bound to is replaced (re-test finding: any file was deleted)."""
+    precious = tmp_path / "precious.json"
+    precious.write_text('{"keep": "me"}')
+    with pytest.raises(LinkError, match="is not a socket"):
+        open_transport(f"unixin:{precious}")
+    assert precious.read_text() == '{"keep": "me"}'
+    stream_path = tmp_path / "stream.sock"
+    stream = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    stream.bind(str(stream_path))
+    stream.listen(1)
+    try:
+        with pytest.raises(LinkError, match="in use"):
+            open_transport(f"unixin:{stream_path}")
+        probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        probe.connect(str(stream_path))  # still served by its owner
+        probe.close()
+    finally:
+        stream.close()
+
+
+def test_unix_server_answers_live_peers_when_one_is_dead(tmp_path: Path) -> None:
+    """A restarted simulator is answered at once, though the dead one is still among the peers
+    (re-test finding: the first failed send skipped the others for a second)."""
+    path = tmp_path / "sim.sock"
+    server = open_transport(f"unixin:{path}")
+    dead, alive = open_transport(f"unixout:{path}"), open_transport(f"unixout:{path}")
+    try:
+        dead.send(b"old")
+        assert _receive(server) == b"old"
+        dead.close()  # the old simulator is gone; its address is still a peer
+        alive.send(b"new")
+        assert _receive(server) == b"new"
+        assert isinstance(server, UnixDatagramTransport) and len(server.peers) == 2
+        server.send(b"answer")
+        assert _receive(alive, 0.2) == b"answer"  # at once, not after the peer timeout
+    finally:
+        server.close()
+        alive.close()
