@@ -147,9 +147,10 @@ def model_tables(vehicle: VehicleSpec, water_density_kg_m3: float, gravity_m_s2:
         "mass_kg": h.mass_kg + h.added_mass_kg, "drag_kg_m": h.quadratic_damping_kg_m,
         "linear_drag_kg_s": h.linear_damping_kg_s,
         "net_buoyancy_n": h.net_buoyancy_in(water_density_kg_m3, gravity_m_s2),
-        "thruster_kind": t.kind.value}
+        "thruster_kind": t.kind.value, "thrust_gain_down": t.gain_down, "thrust_gain_up": t.gain_up}
     if t.kind is ThrusterKind.LINEAR:
-        model.update(full_thrust_n=t.full_scale_n, thrust_limit_n=t.full_scale_n)
+        model.update(full_thrust_n=t.full_scale_n,
+                     thrust_limit_n=t.full_scale_n * max(1.0, t.gain_down, t.gain_up))
     else:
         tm = t.thrust_map()
         model.update(thruster_table=t.table, thruster_count=t.count, supply_v=t.supply_v,

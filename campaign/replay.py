@@ -19,26 +19,17 @@ from typing import Any
 
 import numpy as np
 
-from autopilot.supervisor import AutopilotStep
-from autopilot.telemetry import TelemetryRates, TelemetryScheduler, heartbeat
 from campaign.configs import dumps_toml, to_mapping
 from campaign.runner import METRICS, RunTask, fly, make_plan, metrics
 from campaign.spec import CampaignSpec, spec_from_toml
 from campaign.store import META_NAME, RUNS, SPEC_NAME, CampaignStore, columns
 from depthpilot.config import ConfigError
-from depthpilot.debug_arrays import SIM_TRUTH
-from depthpilot.dialect import mavlink
-from depthpilot.wire import AUTOPILOT_COMPID, SITL_COMPID, USEC_PER_S, VEHICLE_SYSID_DEFAULT
-from ground.tlog import TlogWriter
-from sitl.sim import VehicleSim
+from harness.tlog_sink import TlogSink
 
 STACK_REL_TOL = 1e-3
 STACK_ABS_TOL = 1e-4
 """How close a ``--stack`` replay's metrics must come to the stored ones (its log is float32)."""
 
-TLOG_EPOCH_US = 1_767_225_600_000_000
-"""Wall stamp of simulated t = 0 in a replayed tlog (2026-01-01 UTC): fixed, so a replay's file
-is the same every time."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,40 +91,6 @@ def _stored_row(out_dir: Path, spec: CampaignSpec, arm: str, sample: int) -> dic
     return {k: (v[hit[0]].item() if hasattr(v[hit[0]], "item") else v[hit[0]]) for k, v in cols.items()}
 
 
-class _TlogSink:
-    """Encodes each in-process step as the stack would log it."""
-
-    def __init__(self, path: Path, control_rate_hz: float,
-                 sysid: int = VEHICLE_SYSID_DEFAULT) -> None:
-        self.writer = TlogWriter(path)
-        self.ap = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=AUTOPILOT_COMPID)
-        self.ap.robust_parsing = True
-        self.sim = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=SITL_COMPID)
-        rates = TelemetryRates(fast_hz=control_rate_hz)
-        self.telemetry = TelemetryScheduler(self.ap, rates)
-        self._next_heartbeat_us = 0
-
-    def _write(self, mav: Any, msg: Any, time_usec: int) -> None:
-        self.writer.write(msg.pack(mav), TLOG_EPOCH_US + time_usec)
-        mav.seq = (mav.seq + 1) % 256  # as MAVLink.send does: readers count gaps by sequence
-
-    def __call__(self, sim: VehicleSim, step: AutopilotStep, pressure_pa: float | None) -> None:
-        t_usec = sim.time_usec
-        truth = sim.truth()
-        data = SIM_TRUTH.encode_row((truth.depth_m, truth.heave_rate_m_s, truth.heave_accel_m_s2,
-                                     sim.thruster.thrust_n, sim.last_disturbance_n))
-        self._write(self.sim, self.sim.debug_float_array_encode(t_usec, SIM_TRUTH.wire_name, SIM_TRUTH.array_id,
-                                                                data), t_usec)
-        if t_usec >= self._next_heartbeat_us:
-            self._write(self.ap, heartbeat(self.ap, step.mode, step.failsafe), t_usec)
-            self._next_heartbeat_us = (t_usec // USEC_PER_S + 1) * USEC_PER_S
-        for msg in self.telemetry.messages(t_usec, step, pressure_pa, 15.0, 0):
-            self._write(self.ap, msg, t_usec)
-
-    def close(self) -> None:
-        self.writer.close()
-
-
 def replay(out_dir: Path, run: str, tlog: Path | None = None, *, stack: bool = False) -> Replayed:
     """Re-fly ``run`` (ARM/SAMPLE) of the campaign in ``out_dir`` and write its tlog (default
     ``DIR/replay/<arm>_<sample>[_stack].tlog``)."""
@@ -147,7 +104,7 @@ def replay(out_dir: Path, run: str, tlog: Path | None = None, *, stack: bool = F
         tlog = out_dir / "replay" / f"{arm.name}_{task.sample}{'_stack' if stack else ''}.tlog"
     if stack:
         return _replay_stack(spec, plan, task, stored, tlog)
-    sink = _TlogSink(tlog, arm.autopilot.control_rate_hz)
+    sink = TlogSink(tlog, arm.autopilot.control_rate_hz)
     try:
         record = fly(plan, task, on_step=sink)[0]
     finally:

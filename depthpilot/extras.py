@@ -6,6 +6,7 @@ The base install runs the three processes and the ground station's flight comman
 * ``plots``: matplotlib (figures of ``analyze --plot``, ``demo``, ``paper``, campaign reports);
 * ``campaign``: Dask, pyarrow, scipy (campaigns: sampling, statistics, Parquet, the cluster);
 * ``filterpy``: filterpy (the reference Kalman backend; the vehicle runs its equations in scalar form);
+* ``identify``: scipy, statsmodels, filterpy (``identify``: the fits, their statistics, the smoother);
 * ``test``: all of them and the test tools.
 """
 
@@ -25,10 +26,20 @@ EXTRA_OF_MODULE: dict[str, str] = {
 """Top-level module name -> the extra that installs it."""
 
 
-def missing_extra(exc: ImportError) -> str | None:
-    """The one-line explanation of ``exc`` if an extra would fix it (None: not an extra's module)."""
+COMMAND_EXTRAS: dict[str, tuple[str, frozenset[str]]] = {
+    "identify": ("identify", frozenset({"scipy", "statsmodels", "filterpy"})),
+}
+"""Commands whose own extra installs a module another extra also has: command -> (extra, modules)."""
+
+
+def missing_extra(exc: ImportError, command: str | None = None) -> str | None:
+    """The one-line explanation of ``exc`` if an extra would fix it (None: not an extra's module);
+    ``command``: the ground command that failed, whose own extra is named first."""
     name = (getattr(exc, "name", None) or "").split(".", 1)[0]
     extra = EXTRA_OF_MODULE.get(name)
+    own = COMMAND_EXTRAS.get(command or "")
+    if own is not None and name in own[1]:
+        extra = own[0]
     if extra is None:
         return None
     return f"needs the '{extra}' extra ({name} is not installed): pip install 'depthpilot[{extra}]'"

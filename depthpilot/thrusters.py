@@ -232,3 +232,39 @@ class CurveThrust:
         if abs(p - PWM_NEUTRAL_US) < past:
             p = PWM_NEUTRAL_US + math.copysign(past, thrust_n)
         return (p - PWM_NEUTRAL_US) / PWM_SPAN_US
+
+
+class ScaledThrust:
+    """Another map's force times ``gain_down`` where it pushes down and ``gain_up`` where it pushes
+    up: a thruster stronger or weaker than its published curve (wear, a prop guard, another prop,
+    a battery's actual voltage), and a forward/reverse asymmetry the curve does not have. What
+    ``depthpilot-ground identify`` measures (docs/identification.md)."""
+
+    def __init__(self, base: ThrustMap, gain_down: float, gain_up: float) -> None:
+        if not (gain_down > 0.0 and gain_up > 0.0 and math.isfinite(gain_down) and math.isfinite(gain_up)):
+            raise ValueError("thrust gains must be finite and > 0")
+        self.base, self.gain_down, self.gain_up = base, gain_down, gain_up
+
+    @property
+    def max_down_n(self) -> float:
+        return self.base.max_down_n * self.gain_down
+
+    @property
+    def max_up_n(self) -> float:
+        return self.base.max_up_n * self.gain_up
+
+    def thrust_n(self, command: float) -> float:
+        f = self.base.thrust_n(command)
+        return f * (self.gain_down if f > 0.0 else self.gain_up)
+
+    def command_for(self, thrust_n: float) -> float:
+        if not math.isfinite(thrust_n) or thrust_n == 0.0:
+            return 0.0
+        return self.base.command_for(thrust_n / (self.gain_down if thrust_n > 0.0 else self.gain_up))
+
+
+def scaled(base: ThrustMap, gain_down: float = 1.0, gain_up: float = 1.0) -> ThrustMap:
+    """``base`` with the gains (:class:`ScaledThrust`), or ``base`` itself when both are 1."""
+    if gain_down == 1.0 and gain_up == 1.0:
+        return base
+    return ScaledThrust(base, gain_down, gain_up)

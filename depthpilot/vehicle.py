@@ -40,6 +40,7 @@ from depthpilot.thrusters import (
     ThrusterKind,
     ThrustMap,
     load_table,
+    scaled,
 )
 from depthpilot.wire import STANDARD_GRAVITY_M_S2
 
@@ -134,8 +135,15 @@ class ThrustersSpec:
     """First-order lag of the force (s); 0 = none."""
     rate_limit_n_s: float = 0.0
     """Slew limit of the force (N/s); 0 = none."""
+    gain_down: float = 1.0
+    """Force pushing down relative to the curve (or ``full_scale_n``): 1 = as published."""
+    gain_up: float = 1.0
+    """Force pushing up relative to the curve: with ``gain_down``, the forward/reverse asymmetry
+    ``depthpilot-ground identify`` measures (docs/identification.md)."""
 
     def __post_init__(self) -> None:
+        require(0.05 <= self.gain_down <= 20 and 0.05 <= self.gain_up <= 20,
+                "gain_down and gain_up must be in [0.05, 20]")
         if self.kind is ThrusterKind.LINEAR:
             require(0 < self.full_scale_n <= 1e5, "full_scale_n must be in (0, 100000] for linear thrusters")
         else:
@@ -151,9 +159,9 @@ class ThrustersSpec:
     def thrust_map(self, supply_v: float | None = None) -> ThrustMap:
         """Command <-> steady total force (N, + down), at ``supply_v`` (default: the file's)."""
         if self.kind is ThrusterKind.LINEAR:
-            return LinearThrust(self.full_scale_n)
-        return CurveThrust(load_table(self.table), self.supply_v if supply_v is None else supply_v,
-                           count=self.count, deadband_us=self.deadband_us)
+            return scaled(LinearThrust(self.full_scale_n), self.gain_down, self.gain_up)
+        return scaled(CurveThrust(load_table(self.table), self.supply_v if supply_v is None else supply_v,
+                                  count=self.count, deadband_us=self.deadband_us), self.gain_down, self.gain_up)
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -166,9 +174,12 @@ class SensorSpec:
     osr: int = 1024
     """MS5837: oversampling ratio."""
     rate_hz: float = 100.0
+    delay_s: float = 0.0
+    """Transport delay of the reading (s; the simulator rounds it to whole sample periods)."""
 
     def __post_init__(self) -> None:
         require(0 <= self.noise_depth_m <= 1, "noise_depth_m must be in [0, 1]")
+        require(0 <= self.delay_s <= 1, "delay_s must be in [0, 1]")
         require(0 < self.rate_hz <= 1000, "rate_hz must be in (0, 1000]")
         if self.kind is not SensorKind.GAUSSIAN:
             require(self.osr in OSRS, f"osr must be one of {', '.join(map(str, OSRS))}")

@@ -174,7 +174,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"depthpilot-ground: {exc}", file=sys.stderr)
         return 1
     except ImportError as exc:  # a heavy import of a command: which extra provides it, in one line
-        why = missing_extra(exc)
+        why = missing_extra(exc, getattr(args, "command", None))
         if why is None:
             raise
         print(f"depthpilot-ground {args.command}: {why}", file=sys.stderr)

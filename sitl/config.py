@@ -55,12 +55,14 @@ def vehicle_tables(vehicle: VehicleSpec, environment: EnvironmentParams) -> dict
              "drag_variation": h.drag_variation, "drag_variation_freq_hz": h.drag_variation_freq_hz,
              "gravity_m_s2": environment.gravity_m_s2}
     thruster: dict[str, Any] = {"kind": t.kind.value, "time_constant_s": t.time_constant_s,
-                                "rate_limit_n_s": t.rate_limit_n_s}
+                                "rate_limit_n_s": t.rate_limit_n_s, "gain_down": t.gain_down,
+                                "gain_up": t.gain_up}
     if t.kind is ThrusterKind.LINEAR:
         thruster["max_thrust_n"] = t.full_scale_n
     else:
         thruster.update(table=t.table, count=t.count, supply_v=t.supply_v, deadband_us=t.deadband_us)
-    sensor = {"kind": s.kind.value, "osr": s.osr, "rate_hz": s.rate_hz, "noise_depth_m": s.noise_depth_m}
+    sensor = {"kind": s.kind.value, "osr": s.osr, "rate_hz": s.rate_hz, "noise_depth_m": s.noise_depth_m,
+              "delay_s": s.delay_s}
     return {"plant": plant, "thruster": thruster, "sensor": sensor}
 
 

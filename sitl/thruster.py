@@ -19,7 +19,15 @@ import math
 from dataclasses import dataclass
 
 from depthpilot.config import require
-from depthpilot.thrusters import ESC_DEADBAND_US, CurveThrust, LinearThrust, ThrusterKind, ThrustMap, load_table
+from depthpilot.thrusters import (
+    ESC_DEADBAND_US,
+    CurveThrust,
+    LinearThrust,
+    ThrusterKind,
+    ThrustMap,
+    load_table,
+    scaled,
+)
 
 
 @functools.cache
@@ -47,6 +55,10 @@ class ThrusterParams:
     """First-order lag time constant (s); 0 = no lag."""
     rate_limit_n_s: float = 0.0
     """Largest force slew rate (N/s); 0 = unlimited."""
+    gain_down: float = 1.0
+    """Force pushing down relative to the curve or ``max_thrust_n`` (a thruster off its datasheet)."""
+    gain_up: float = 1.0
+    """Force pushing up relative to the curve or ``max_thrust_n``."""
 
     def __post_init__(self) -> None:
         require(self.max_thrust_n > 0, "max_thrust_n must be > 0")
@@ -54,6 +66,8 @@ class ThrusterParams:
         require(self.rate_limit_n_s >= 0, "rate_limit_n_s must be >= 0")
         require(1 <= self.count <= 16, "count must be in [1, 16]")
         require(0 <= self.deadband_us <= 400, "deadband_us must be in [0, 400]")
+        require(0 < self.gain_down < math.inf and 0 < self.gain_up < math.inf,
+                "gain_down and gain_up must be finite and > 0")
         if self.kind is ThrusterKind.CURVE:
             try:
                 self.thrust_map()
@@ -63,8 +77,9 @@ class ThrusterParams:
     def thrust_map(self) -> ThrustMap:
         """Command <-> steady total force (N, + down) of these thrusters."""
         if self.kind is ThrusterKind.LINEAR:
-            return LinearThrust(self.max_thrust_n)
-        return _curve(self.table, self.supply_v, self.count, self.deadband_us)
+            return scaled(LinearThrust(self.max_thrust_n), self.gain_down, self.gain_up)
+        return scaled(_curve(self.table, self.supply_v, self.count, self.deadband_us), self.gain_down,
+                      self.gain_up)
 
 
 class Thruster:
@@ -74,7 +89,7 @@ class Thruster:
         self.params = params
         self.thrust_n = 0.0
         self._map = params.thrust_map()
-        self._linear = params.kind is ThrusterKind.LINEAR
+        self._linear = params.kind is ThrusterKind.LINEAR and params.gain_down == params.gain_up == 1.0
         self._last_command = math.nan
         self._last_target = 0.0
         self._lag_dt = math.nan

@@ -13,7 +13,15 @@ from typing import Protocol
 
 from autopilot.types import ControlOutput, Reference, StateEstimate
 from depthpilot.config import require
-from depthpilot.thrusters import ESC_DEADBAND_US, CurveThrust, LinearThrust, ThrusterKind, ThrustMap, load_table
+from depthpilot.thrusters import (
+    ESC_DEADBAND_US,
+    CurveThrust,
+    LinearThrust,
+    ThrusterKind,
+    ThrustMap,
+    load_table,
+    scaled,
+)
 from depthpilot.wire import float32, thrust_n_to_wire_control
 
 
@@ -55,11 +63,20 @@ class ModelParams:
     deadband_compensation: bool = True
     """Curve thrusters: invert the curve (past its zero band) for the command; off: the command is
     linear in force up to the curve's maxima, as ArduSub's mixer is (MOT_THST_EXPO unused)."""
+    thrust_gain_down: float = 1.0
+    """The thrusters' force pushing down relative to their curve (or ``full_thrust_n``), as an
+    identified vehicle file gives it (docs/identification.md)."""
+    thrust_gain_up: float = 1.0
+    """The same pushing up."""
 
     def __post_init__(self) -> None:
+        require(0 < self.thrust_gain_down < math.inf and 0 < self.thrust_gain_up < math.inf,
+                "thrust_gain_down and thrust_gain_up must be finite and > 0")
         require(self.full_thrust_n > 0, "full_thrust_n must be > 0")
-        require(self.thruster_kind is not ThrusterKind.LINEAR or self.thrust_limit_n <= self.full_thrust_n,
-                "thrust_limit_n must be <= full_thrust_n")
+        require(self.thruster_kind is not ThrusterKind.LINEAR
+                or self.thrust_limit_n <= self.full_thrust_n * max(1.0, self.thrust_gain_down,
+                                                                   self.thrust_gain_up),
+                "thrust_limit_n must be <= full_thrust_n (times the larger thrust gain)")
         require(self.mass_kg > 0, "mass_kg must be > 0")
         require(self.drag_kg_m >= 0, "drag_kg_m must be >= 0")
         require(self.linear_drag_kg_s >= 0, "linear_drag_kg_s must be >= 0")
@@ -75,32 +92,39 @@ class ModelParams:
     def thrust_map(self) -> ThrustMap:
         """The model's thrusters: command <-> steady force (N, + down)."""
         if self.thruster_kind is ThrusterKind.LINEAR:
-            return LinearThrust(self.full_thrust_n)
-        return _curve(self.thruster_table, self.supply_v, self.thruster_count, self.deadband_us)
+            return scaled(LinearThrust(self.full_thrust_n), self.thrust_gain_down, self.thrust_gain_up)
+        return scaled(_curve(self.thruster_table, self.supply_v, self.thruster_count, self.deadband_us),
+                      self.thrust_gain_down, self.thrust_gain_up)
+
+    @property
+    def _ideal(self) -> bool:
+        """Linear thrusters at their full scale both ways (the paper's): the original arithmetic."""
+        return (self.thruster_kind is ThrusterKind.LINEAR and self.thrust_gain_down == 1.0
+                and self.thrust_gain_up == 1.0)
 
     @property
     def limit_down_n(self) -> float:
         """The largest thrust down the controllers may command (N): the cap, or the thrusters' maximum."""
-        if self.thruster_kind is ThrusterKind.LINEAR:
+        if self._ideal:
             return self.thrust_limit_n
         return min(self.thrust_limit_n, self.thrust_map().max_down_n)
 
     @property
     def limit_up_n(self) -> float:
         """The largest thrust up, as a magnitude (N)."""
-        if self.thruster_kind is ThrusterKind.LINEAR:
+        if self._ideal:
             return self.thrust_limit_n
         return min(self.thrust_limit_n, self.thrust_map().max_up_n)
 
     def command_for(self, thrust_n: float) -> float:
         """The wire's normalized command (float32 in [-1, 1]) for the force ``thrust_n`` (N, + down),
         through the model's thrusters; non-finite force as 0."""
-        if self.thruster_kind is ThrusterKind.LINEAR:
+        if self._ideal:
             return thrust_n_to_wire_control(thrust_n, self.full_thrust_n)
         if not math.isfinite(thrust_n):
             return 0.0
         tm = self.thrust_map()
-        if self.deadband_compensation:
+        if self.deadband_compensation or self.thruster_kind is ThrusterKind.LINEAR:
             return float32(tm.command_for(thrust_n))
         full = tm.max_down_n if thrust_n > 0.0 else tm.max_up_n
         return float32(max(-1.0, min(1.0, thrust_n / full)))
