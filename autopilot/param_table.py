@@ -201,6 +201,10 @@ PARAMS: tuple[ParamSpec, ...] = (
           "Thrust command saturation; at most the thruster full scale"),
     _real("MOT_SUPPLY_V", "model.supply_v", 10, 20, "V",
           "Curve thrusters: the supply voltage the model's thrust curve assumes"),
+    _real("MOT_GAIN_DN", "model.thrust_gain_down", 0.05, 20, "",
+          "Thrust pushing down relative to the model's curve (an identified vehicle's gain_down)"),
+    _real("MOT_GAIN_UP", "model.thrust_gain_up", 0.05, 20, "",
+          "Thrust pushing up relative to the model's curve (an identified vehicle's gain_up)"),
     _bool("MOT_DB_COMP", "model.deadband_compensation",
           "Curve thrusters: invert the curve past the ESC deadband (0: command linear in force)"),
     # -- every controller of the registry: the tunable fields of its params

@@ -243,6 +243,9 @@ def _print(results: list[Any], out: str) -> None:
             )
         console.print(t)
         console.print(f"  {r.uncertainty}; {r.anchor}")
+        for note in r.notes:
+            if note.startswith("warning"):
+                console.print(f"  [yellow]{note}[/yellow]")
     console.print(f"wrote {out}")
 
 

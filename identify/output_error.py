@@ -27,6 +27,8 @@ from identify.model import PARAMS, Segment, predict
 from identify.result import Estimate, Identification, NotIdentifiableError
 
 OUTLIER_SIGMAS = 6.0
+COLORED_S = 1.0
+"""Residuals correlated longer than this (s) get a warning: the model misses a slow force."""
 LOWER = {
     "mass_kg": 1e-3,
     "linear_damping_kg_s": 0.0,
@@ -217,6 +219,7 @@ def fit(
             "the parameters are not separable in this log (singular information matrix)"
         ) from None
     meat = np.zeros((p, p))
+    slowest_s = 0.0
     lags_used = []
     for i in range(len(segs)):
         a, b = prob.offsets[i], prob.offsets[i + 1]
@@ -224,14 +227,21 @@ def fit(
         ri, ji = r[a:b][keep], jac_x[a:b][keep]
         if ri.size < 4:
             continue
-        lags = max(andrews_lags(ri), decorrelation_lags(ri))
+        decorrelated = decorrelation_lags(ri)
+        lags = max(andrews_lags(ri), decorrelated)
         lags_used.append(lags)
+        slowest_s = max(slowest_s, decorrelated * float(np.median(np.diff(segs[i].grid_s))))
         meat += S_hac_simple(ji * ri[:, None], nlags=lags)  # a sum over the rows, not a mean
     cov = bread @ meat @ bread
     dof = n - p
     sigma = math.sqrt(float(ru @ ru) / dof)
     estimates = {name: Estimate(float(x[k]), math.sqrt(max(cov[k, k], 0.0))) for k, name in enumerate(PARAMS)}
     estimates["noise_m"] = Estimate(sigma, sigma / math.sqrt(2.0 * dof))
+    notes = [f"least_squares: {sol.message} ({sol.nfev} evaluations)"]
+    if slowest_s > COLORED_S:
+        notes.append(f"warning: the residuals stay correlated over {slowest_s:.1f} s: a force the model "
+                     "lacks (a current, a tether, waves) biases output error beyond its intervals; "
+                     "compare --method both")
     initial = {
         s.source + f"@{s.grid_s[0]:.2f}s": [float(x[_G + 2 * i]), float(x[_G + 2 * i + 1])]
         for i, s in enumerate(segs)
@@ -254,5 +264,5 @@ def fit(
         seconds=time.perf_counter() - t_start,
         anchor=anchor,
         initial=initial,
-        notes=(f"least_squares: {sol.message} ({sol.nfev} evaluations)",),
+        notes=tuple(notes),
     )

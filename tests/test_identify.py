@@ -124,25 +124,38 @@ def test_identification_model_matches_the_simulator(tau_s: float | None, toleran
     assert np.ptp(zs) > 0.5
 
 
-def test_a_hidden_vehicle_is_identified_from_its_tlog_alone(flight) -> None:
+@pytest.fixture(scope="module")
+def identified(flight, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    """``identify --method both --json`` on the flight: the vehicle file and the JSON."""
+    import json
+
+    path = flight[0]
+    out = tmp_path_factory.mktemp("identified") / "ident.toml"
+    run = subprocess.run([sys.executable, "-m", "ground", "identify", str(path), "--vehicle", "bluerov2",
+                          "--out", str(out), "--json", "--method", "both"], capture_output=True, text=True,
+                         timeout=280)
+    assert run.returncode == 0, run.stderr
+    return out, json.loads(run.stdout)
+
+
+def test_a_hidden_vehicle_is_identified_from_its_tlog_alone(flight, identified) -> None:
     """Output error recovers every physical parameter of the drawn vehicle inside its 95 % interval
     and within 2 % (the truth in the down-thrust unit); equation error gets drag, buoyancy and the
-    asymmetry inside its intervals, and a biased mass (its regressor is the smoothed acceleration)."""
-    path, truth, _ = flight
-    oe = _identify([path])
+    asymmetry within 10 %, and a biased mass (its regressor is the smoothed acceleration)."""
+    _, truth, _ = flight
+    oe, ee = ({k: v for k, v in r["estimates"].items()} for r in identified[1]["results"])
     for name in ("mass_kg", "linear_damping_kg_s", "quadratic_damping_kg_m", "net_buoyancy_n", "gain_up"):
-        e = oe.estimates[name]
-        assert e.covers(truth[name]), (name, e, truth[name])
-        assert e.value == pytest.approx(truth[name], rel=0.02), name
-    assert oe.estimates["noise_m"].value == pytest.approx(truth["noise_m"], rel=0.05)
-    assert oe.outliers == 0
-    ee = _identify([path], "equation-error")
+        e = oe[name]
+        assert e["low"] <= truth[name] <= e["high"], (name, e, truth[name])
+        assert e["value"] == pytest.approx(truth[name], rel=0.02), name
+    assert oe["noise_m"]["value"] == pytest.approx(truth["noise_m"], rel=0.05)
+    assert identified[1]["results"][0]["outliers"] == 0
     for name in ("linear_damping_kg_s", "quadratic_damping_kg_m", "net_buoyancy_n", "gain_up"):
-        assert ee.estimates[name].value == pytest.approx(truth[name], rel=0.1), name
-    assert ee.estimates["mass_kg"].value < 0.8 * truth["mass_kg"]
+        assert ee[name]["value"] == pytest.approx(truth[name], rel=0.1), name
+    assert ee["mass_kg"]["value"] < 0.8 * truth["mass_kg"]
 
 
-def test_the_cli_writes_a_vehicle_file_that_flies_like_the_truth(flight, tmp_path: Path) -> None:
+def test_the_cli_writes_a_vehicle_file_that_flies_like_the_truth(flight, identified) -> None:
     """identify --out FILE writes a vehicle file; flown on a held-out mission (the demo) it follows
     the true vehicle within 5 mm RMS."""
     from importlib import resources
@@ -150,25 +163,7 @@ def test_the_cli_writes_a_vehicle_file_that_flies_like_the_truth(flight, tmp_pat
     from harness.inprocess import run_inprocess
 
     path, _, vehicle = flight
-    out = tmp_path / "ident.toml"
-    run = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "ground",
-            "identify",
-            str(path),
-            "--vehicle",
-            "bluerov2",
-            "--out",
-            str(out),
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=240,
-    )
-    assert run.returncode == 0, run.stderr
+    out = identified[0]
     ident = load_vehicle(out)
     assert "identified" in out.read_text() and str(path) in out.read_text()
     demo = _mission((resources.files("depthpilot") / "presets" / "demo-mission.toml").read_text())

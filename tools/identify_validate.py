@@ -91,11 +91,13 @@ def _preset(family: str, vehicle: Any, disturbance_n: float, plan_speed: float |
     from harness.presets import load_preset
 
     pre = load_preset("bluerov2" if family == "bluerov2" else "tuned", vehicle=vehicle)
+    # The vehicle file's own sensor noise (the presets zero it and set it per scenario).
     sitl = dataclasses.replace(
         pre.sitl,
         disturbance=dataclasses.replace(
             pre.sitl.disturbance, amplitude_n=disturbance_n, start_s=0.0, stop_s=1e9
         ),
+        sensor=dataclasses.replace(pre.sitl.sensor, noise_depth_m=vehicle.sensor.noise_depth_m),
     )
     ap = pre.autopilot
     if plan_speed is not None:  # the plan's recommended trajectory limits (identify/plan.py)
@@ -233,6 +235,8 @@ def summarize(results: list[dict[str, Any]]) -> dict[str, Any]:
                     if name not in ("net_buoyancy_n", "time_constant_s", "delay_s")
                     else ("N" if name == "net_buoyancy_n" else "s"),
                     "coverage": covered / counted if counted else math.nan,
+                    "covered": covered,
+                    "counted": counted,
                 }
             per["seconds_median"] = (
                 statistics.median([r["methods"][method]["seconds"] for r in ok]) if ok else math.nan
@@ -248,6 +252,47 @@ def summarize(results: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+NAMES = ("mass_kg", "linear_damping_kg_s", "quadratic_damping_kg_m", "net_buoyancy_n", "gain_up",
+         "time_constant_s", "delay_s", "noise_m")
+
+
+def markdown(summary: dict[str, Any]) -> str:
+    """The summary as the tables docs/identification.md quotes."""
+    lines = []
+    for family, fam in summary.items():
+        lines += [f"**{family}** ({fam['vehicles']} vehicles; held-out demo mission, true vs identified "
+                  f"vehicle: depth RMSE median {fam['heldout_rmse_m']['median'] * 1e3:.2f} mm, "
+                  f"max {fam['heldout_rmse_m']['max'] * 1e3:.2f} mm)", "",
+                  "| parameter | output error: median / p90 error | coverage of its 95 % interval "
+                  "| equation error: median / p90 error | coverage |", "|---|---|---|---|---|"]
+        for name in NAMES:
+            cells = [name]
+            for method in ("output-error", "equation-error"):
+                e = fam[method][name]
+                unit = e["error_unit"]
+                fmt = (lambda v: f"{v * 100:.2f} %") if unit == "relative" else (
+                    (lambda v: f"{v * 1e3:.1f} ms") if unit == "s" else (lambda v: f"{v:.3f} N"))
+                cells.append(f"{fmt(e['median_error'])} / {fmt(e['p90_error'])}")
+                cov = e["coverage"]
+                if cov != cov:
+                    cells.append("-")
+                else:
+                    from statsmodels.stats.proportion import proportion_confint
+
+                    lo, hi = proportion_confint(e["covered"], e["counted"], method="wilson")
+                    cells.append(f"{cov * 100:.0f} % ({e['covered']}/{e['counted']}; Wilson 95 % "
+                                 f"{lo * 100:.0f}-{hi * 100:.0f} %)")
+            lines.append("| " + " | ".join(cells) + " |")
+        for method in ("output-error", "equation-error"):
+            m = fam[method]
+            lines.append("")
+            lines.append(f"{method}: {m['identified']} identified, {len(m['refused'])} refused"
+                         + (f" ({'; '.join(sorted(set(m['refused'])))})" if m["refused"] else "")
+                         + f"; median {m['seconds_median']:.1f} s per fit")
+        lines.append("")
+    return "\n".join(lines)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--vehicles", type=int, default=30, help="per family (default 30: 60 in all)")
@@ -255,7 +300,11 @@ def main() -> int:
     ap.add_argument("--disturbance-n", type=float, default=0.0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--report", action="store_true", help="print --out's tables as markdown (no flights)")
     args = ap.parse_args()
+    if args.report:
+        print(markdown(summarize(json.loads(args.out.read_text())["results"])))
+        return 0
     jobs = [(f, args.first_seed + i, args.disturbance_n) for i in range(args.vehicles) for f in FAMILIES]
     t0 = time.perf_counter()
     with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
