@@ -171,15 +171,18 @@ def _identify(args: argparse.Namespace, base: Any) -> int:
     sysids = sorted({s.sysid for s in series})
     if len(sysids) > 1:
         return _fail(f"the logs hold vehicles {', '.join(map(str, sysids))}: pick one with --sysid")
-    tm = base.thrusters.thrust_map()
-    if base.thrusters.gain_down != 1.0 or base.thrusters.gain_up != 1.0:
-        return _fail("the base vehicle's thrusters must be as published (gain_down = gain_up = 1)", 2)
+    import dataclasses
+
+    # The anchor: the base file's down-thrust (its curve times its gain_down, 1 unless measured);
+    # up-thrust is identified relative to the same.
+    gd = base.thrusters.gain_down
+    tm = dataclasses.replace(base.thrusters, gain_up=gd).thrust_map()
     min_depth = args.min_depth if args.min_depth is not None else max(0.5, 2.0 * base.hull.height_m)
     noise_hint = max(base.sensor.noise_m(args.water_density), 0.002)
     unit = (
         "linear full scale" if base.thrusters.kind is ThrusterKind.LINEAR else f"{base.thrusters.table} curve"
     )
-    anchor = f"down-thrust gain 1 (the {unit} pushing down is taken as right)"
+    anchor = f"down-thrust gain {gd:g} (the {unit} pushing down, times the base file's gain_down, is right)"
     methods = ["output-error", "equation-error"] if args.method == "both" else [args.method]
     results = []
     for method in methods:

@@ -130,6 +130,7 @@ def fit(segs: Sequence[Segment], *, noise_m: float, anchor: str) -> Identificati
     estimates["time_constant_s"] = Estimate(tau, math.nan)
     estimates["delay_s"] = Estimate(delay, math.nan)
     estimates["noise_m"] = Estimate(noise_m, math.nan)
+    estimates["latency_s"] = Estimate(tau + delay, math.nan)
     cov = np.full((len(PARAMS), len(PARAMS)), math.nan)
     cov[:5, :5] = np.asarray(res.cov_params())
     return Identification(

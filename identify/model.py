@@ -14,8 +14,10 @@ right pushing down) and everything else is in that unit; ``g_up`` is the measure
 asymmetry relative to the curve (docs/identification.md, "What a log can tell").
 
 Integration: classical RK4 over each command interval (the command is held, as the simulator
-and the ESCs hold it) with the lag's exact solution ``F(s) = T + (F_0 - T) e^(-s/tau)`` at the
-stages; the prediction at a sample time is z linearly interpolated at ``t - delay``.
+and the ESCs hold it) under the interval's mean force from the lag's exact solution
+``F(s) = T + (F_0 - T) e^(-s/tau)`` (exact in the impulse, and continuous as tau goes to 0, where
+point values at the stages are not: a fit must be able to reach tau = 0 smoothly); the prediction
+at a sample time is z linearly interpolated at ``t - delay``.
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ UNITS = {
     "time_constant_s": "s",
     "delay_s": "s",
     "noise_m": "m",
+    "latency_s": "s",
 }
 MAX_GAP_FACTOR = 3.0
 """A command interval longer than this many median intervals cuts a segment (lost telemetry)."""
@@ -130,27 +133,26 @@ def simulate(theta: Sequence[float], seg: Segment, z0: float, w0: float) -> tupl
     inv_m = 1.0 / m
     z, w, f = z0, w0, target[0] if target else 0.0
     zs, ws = [z], [w]
-    last_dt, e_half, e_full = -1.0, 0.0, 0.0
+    last_dt, e_full, share = -1.0, 0.0, 0.0
     for j in range(len(grid) - 1):
         dt = grid[j + 1] - grid[j]
         if dt != last_dt:
             last_dt = dt
-            if tau > 0.0:
-                e_half, e_full = math.exp(-0.5 * dt / tau), math.exp(-dt / tau)
-            else:
-                e_half = e_full = 0.0
+            # The lag's exact solution F(s) = T + (F_0 - T) e^(-s/tau): its value at the end and
+            # its mean over the interval, (F_0 - T) times ``share`` from T; 0 and 0 without lag.
+            e_full = math.exp(-dt / tau) if tau > 0.0 else 0.0
+            share = tau / dt * (1.0 - e_full) if tau > 0.0 else 0.0
         t_j = target[j]
-        f0 = f if tau > 0.0 else t_j  # without lag the force steps with the command
-        fh = t_j + (f0 - t_j) * e_half
-        f1 = t_j + (f0 - t_j) * e_full
+        f_mean = t_j + (f - t_j) * share
+        f1 = t_j + (f - t_j) * e_full
         h = 0.5 * dt
-        a1 = (f0 - dl * w - c * w * abs(w) - b) * inv_m
+        a1 = (f_mean - dl * w - c * w * abs(w) - b) * inv_m
         w2 = w + h * a1
-        a2 = (fh - dl * w2 - c * w2 * abs(w2) - b) * inv_m
+        a2 = (f_mean - dl * w2 - c * w2 * abs(w2) - b) * inv_m
         w3 = w + h * a2
-        a3 = (fh - dl * w3 - c * w3 * abs(w3) - b) * inv_m
+        a3 = (f_mean - dl * w3 - c * w3 * abs(w3) - b) * inv_m
         w4 = w + dt * a3
-        a4 = (f1 - dl * w4 - c * w4 * abs(w4) - b) * inv_m
+        a4 = (f_mean - dl * w4 - c * w4 * abs(w4) - b) * inv_m
         z = z + dt / 6.0 * (w + 2.0 * w2 + 2.0 * w3 + w4)
         w = w + dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
         f = f1

@@ -112,7 +112,9 @@ class _Problem:
         self._cache = (key, r)
         return r
 
-    def jacobian(self, x: np.ndarray, lower: np.ndarray, upper: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    def jacobian(
+        self, x: np.ndarray, lower: np.ndarray, upper: np.ndarray, scale: np.ndarray
+    ) -> np.ndarray:
         r0 = self.residuals(x)
         jac = np.zeros((r0.size, x.size))
         theta = x[:_G]
@@ -235,13 +237,22 @@ def fit(
     cov = bread @ meat @ bread
     dof = n - p
     sigma = math.sqrt(float(ru @ ru) / dof)
-    estimates = {name: Estimate(float(x[k]), math.sqrt(max(cov[k, k], 0.0))) for k, name in enumerate(PARAMS)}
+    estimates = {
+        name: Estimate(float(x[k]), math.sqrt(max(cov[k, k], 0.0))) for k, name in enumerate(PARAMS)
+    }
     estimates["noise_m"] = Estimate(sigma, sigma / math.sqrt(2.0 * dof))
+    # The loop's latency, lag plus delay: what the log determines even where it cannot split it.
+    t, d = PARAMS.index("time_constant_s"), PARAMS.index("delay_s")
+    estimates["latency_s"] = Estimate(
+        float(x[t] + x[d]), math.sqrt(max(cov[t, t] + cov[d, d] + 2 * cov[t, d], 0.0))
+    )
     notes = [f"least_squares: {sol.message} ({sol.nfev} evaluations)"]
     if slowest_s > COLORED_S:
-        notes.append(f"warning: the residuals stay correlated over {slowest_s:.1f} s: a force the model "
-                     "lacks (a current, a tether, waves) biases output error beyond its intervals; "
-                     "compare --method both")
+        notes.append(
+            f"warning: the residuals stay correlated over {slowest_s:.1f} s: a force the model "
+            "lacks (a current, a tether, waves) biases output error beyond its intervals; "
+            "compare --method both"
+        )
     initial = {
         s.source + f"@{s.grid_s[0]:.2f}s": [float(x[_G + 2 * i]), float(x[_G + 2 * i + 1])]
         for i, s in enumerate(segs)

@@ -17,6 +17,15 @@ def _c(e: Estimate, unit: str) -> str:
     return f"identified {e.value:.5g} +- {e.se:.2g} {unit} (95 % [{e.low:.5g}, {e.high:.5g}])"
 
 
+def file_latency(tau_s: float, delay_s: float, sample_rate_hz: float) -> tuple[float, float]:
+    """The (lag, delay) a vehicle file can fly for the identified pair: the delay in whole sample
+    periods (the simulator's), at least 0, and the lag taking the rest so that their sum, the
+    loop's latency that a log determines far better than its split, is kept (to 0 at least)."""
+    period = 1.0 / sample_rate_hz
+    delay = max(0.0, round(delay_s / period) * period)
+    return max(0.0, tau_s + delay_s - delay), delay
+
+
 def vehicle_toml(
     base: VehicleSpec, result: Identification, *, water_density_kg_m3: float, name: str, date: str
 ) -> str:
@@ -26,8 +35,7 @@ def vehicle_toml(
     m_e = est["mass_kg"].value
     rigid = min(h.mass_kg, m_e)
     added = m_e - rigid
-    tau = max(0.0, est["time_constant_s"].value)
-    delay = max(0.0, est["delay_s"].value)
+    tau, delay = file_latency(est["time_constant_s"].value, est["delay_s"].value, s.rate_hz)
     noise = est["noise_m"].value
     if s.kind.value == "gaussian":
         extra = noise
@@ -69,10 +77,12 @@ def vehicle_toml(
             f"deadband_us = {t.deadband_us:.6g}",
         ]
     lines += [
-        f"time_constant_s = {tau:.6g}      # {_c(est['time_constant_s'], 's')}",
+        f"time_constant_s = {tau:.6g}      # {_c(est['time_constant_s'], 's')}; with the delay: "
+        "their sum kept, the delay in whole samples",
         f"rate_limit_n_s = {t.rate_limit_n_s:.6g}",
-        "gain_down = 1.0                # the anchor: forces are in units of the curve pushing down",
-        f"gain_up = {est['gain_up'].value:.6g}             # {_c(est['gain_up'], '')} relative to the curve",
+        f"gain_down = {t.gain_down:.6g}                # the anchor (the base file's): forces are in its unit",
+        f"gain_up = {t.gain_down * est['gain_up'].value:.6g}             # {_c(est['gain_up'], '')} "
+        "times gain_down",
         "",
         "[vehicle.sensor]",
         f'kind = "{s.kind.value}"',

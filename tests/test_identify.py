@@ -131,9 +131,25 @@ def identified(flight, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, 
 
     path = flight[0]
     out = tmp_path_factory.mktemp("identified") / "ident.toml"
-    run = subprocess.run([sys.executable, "-m", "ground", "identify", str(path), "--vehicle", "bluerov2",
-                          "--out", str(out), "--json", "--method", "both"], capture_output=True, text=True,
-                         timeout=280)
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ground",
+            "identify",
+            str(path),
+            "--vehicle",
+            "bluerov2",
+            "--out",
+            str(out),
+            "--json",
+            "--method",
+            "both",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=280,
+    )
     assert run.returncode == 0, run.stderr
     return out, json.loads(run.stdout)
 
@@ -156,8 +172,8 @@ def test_a_hidden_vehicle_is_identified_from_its_tlog_alone(flight, identified) 
 
 
 def test_the_cli_writes_a_vehicle_file_that_flies_like_the_truth(flight, identified) -> None:
-    """identify --out FILE writes a vehicle file; flown on a held-out mission (the demo) it follows
-    the true vehicle within 5 mm RMS."""
+    """identify --out FILE writes a vehicle file; flown on a held-out mission (the demo), with the
+    autopilot's model from the file in both, it follows the true vehicle within 3 mm RMS."""
     from importlib import resources
 
     from harness.inprocess import run_inprocess
@@ -169,9 +185,9 @@ def test_the_cli_writes_a_vehicle_file_that_flies_like_the_truth(flight, identif
     demo = _mission((resources.files("depthpilot") / "presets" / "demo-mission.toml").read_text())
     depth = []
     for v in (vehicle, ident):
-        p = _preset("bluerov2", v, 0.0, None)
+        p = _preset("bluerov2", v, 0.0, None, model_vehicle=ident)  # the autopilot flies the file's model
         depth.append(run_inprocess(p.sitl, p.autopilot, demo, 60.0).depth_true_m)
-    assert float(np.sqrt(np.mean((depth[0] - depth[1]) ** 2))) < 0.005
+    assert float(np.sqrt(np.mean((depth[0] - depth[1]) ** 2))) < 0.003
 
 
 def test_a_hold_at_one_depth_is_refused_and_nothing_is_written(tmp_path: Path) -> None:
@@ -380,3 +396,41 @@ def test_the_plan_is_a_valid_mission_inside_the_limits(name: str, tmp_path: Path
         timeout=60,
     )
     assert bad.returncode == 2 and len(bad.stderr.splitlines()) == 1
+
+
+def test_a_measured_down_gain_in_the_base_file_gives_absolute_forces(flight, tmp_path: Path) -> None:
+    """With the truth's down-thrust gain in the base file (a bollard test), the forces come out in
+    newtons: the effective mass is the true one, not the one in the curve's unit."""
+    import json
+
+    path, truth, vehicle = flight
+    text = (Path(__file__).parent.parent / "depthpilot" / "vehicles" / "bluerov2.toml").read_text()
+    gd = vehicle.thrusters.gain_down
+    base = tmp_path / "measured.toml"
+    base.write_text(text.replace("time_constant_s = 0.02", f"time_constant_s = 0.02\ngain_down = {gd!r}"))
+    out = tmp_path / "abs.toml"
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ground",
+            "identify",
+            str(path),
+            "--vehicle",
+            str(base),
+            "--out",
+            str(out),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=280,
+    )
+    assert run.returncode == 0, run.stderr
+    est = json.loads(run.stdout)["results"][0]["estimates"]
+    h = vehicle.hull
+    assert est["mass_kg"]["value"] == pytest.approx(h.mass_kg + h.added_mass_kg, rel=0.01)
+    assert est["net_buoyancy_n"]["value"] == pytest.approx(truth["net_buoyancy_n"] * gd, rel=0.01)
+    ident = load_vehicle(out)
+    assert ident.thrusters.gain_down == pytest.approx(gd, rel=1e-6)
+    assert ident.thrusters.gain_up == pytest.approx(vehicle.thrusters.gain_up, rel=0.01)

@@ -6,8 +6,10 @@ Draws a BlueROV2 around the shipped one (tools/identify_validate.py's ``draw``),
 vehicle file (the truth), flies the excitation plan with it in process, identifies it from the
 tlog (output error) into DIR/identified.toml, then runs the same campaign (every controller of
 the bluerov2 preset on campaigns/bluerov2-mission.toml, sensor noise and a current as factors,
-paired seeds) once on each file, through ``depthpilot-ground campaign``. Prints each arm's median
-RMSE on both, the two rankings and Kendall's tau between them (scipy), and writes DIR/ranking.json.
+paired seeds) once on each file, through ``depthpilot-ground campaign``, the autopilot's model
+being the identified file in both (what a user flies: no autopilot knows the true thrust gain).
+Prints each arm's median RMSE on both, the two rankings and Kendall's tau between them (scipy),
+and writes DIR/ranking.json.
 """
 
 from __future__ import annotations
@@ -62,7 +64,7 @@ def vehicle_file(vehicle: object) -> str:
     )
 
 
-def spec(vehicle_path: Path, runs: int, mission: Path) -> str:
+def spec(vehicle_path: Path, model_path: Path, runs: int, mission: Path) -> str:
     lines = [
         "[campaign]",
         f"runs = {runs}",
@@ -82,6 +84,7 @@ def spec(vehicle_path: Path, runs: int, mission: Path) -> str:
             'preset = "bluerov2"',
             f'controller = "{arm}"',
             f'vehicle = "{vehicle_path}"',
+            f'model_vehicle = "{model_path}"',
             "",
         ]
     lines += [
@@ -146,7 +149,11 @@ def main() -> int:
     medians: dict[str, dict[str, float]] = {}
     for which in ("truth", "identified"):
         spec_path = out / f"{which}-campaign.toml"
-        spec_path.write_text(spec((out / f"{which}.toml").resolve(), args.runs, mission))
+        # Both with the autopilot's model from the identified file (what a user flies: no autopilot
+        # knows the true thrust gain); flown on the truth, and on the identified vehicle.
+        spec_path.write_text(
+            spec((out / f"{which}.toml").resolve(), (out / "identified.toml").resolve(), args.runs, mission)
+        )
         done = subprocess.run(
             [
                 sys.executable,

@@ -82,15 +82,20 @@ def draw(family: str, seed: int) -> tuple[Any, dict[str, float]]:
         "gain_up": gain_up / gain_down,
         "time_constant_s": tau,
         "delay_s": delay,
+        "latency_s": tau + delay,
         "noise_m": math.sqrt(sen.noise_m(1025.0) ** 2 + lsb * lsb / 12.0),
     }
     return truth_vehicle, truth
 
 
-def _preset(family: str, vehicle: Any, disturbance_n: float, plan_speed: float | None) -> Any:
+def _preset(
+    family: str, vehicle: Any, disturbance_n: float, plan_speed: float | None, model_vehicle: Any = None
+) -> Any:
     from harness.presets import load_preset
 
-    pre = load_preset("bluerov2" if family == "bluerov2" else "tuned", vehicle=vehicle)
+    pre = load_preset(
+        "bluerov2" if family == "bluerov2" else "tuned", vehicle=vehicle, model_vehicle=model_vehicle
+    )
     # The vehicle file's own sensor noise (the presets zero it and set it per scenario).
     sitl = dataclasses.replace(
         pre.sitl,
@@ -132,14 +137,19 @@ def one(job: tuple[str, int, float]) -> dict[str, Any]:
     from identify.core import Options, base_start, identify
     from identify.plan import duration_s, mission_toml, plan, top_speed_m_s
     from identify.result import NotIdentifiableError
-    from identify.vehicle_file import check_vehicle_toml, vehicle_toml
 
     family, seed, disturbance_n = job
     truth_vehicle, truth = draw(family, seed)
     base = load_vehicle(family)
     legs = plan(base)
     pre = _preset(family, truth_vehicle, disturbance_n, top_speed_m_s(base))
-    out: dict[str, Any] = {"family": family, "seed": seed, "truth": truth, "methods": {}}
+    out: dict[str, Any] = {
+        "family": family,
+        "seed": seed,
+        "disturbance_n": disturbance_n,
+        "truth": truth,
+        "methods": {},
+    }
     with tempfile.TemporaryDirectory() as tmp:
         tlog = Path(tmp) / "plan.tlog"
         sink = TlogSink(tlog, pre.autopilot.control_rate_hz)
@@ -174,26 +184,69 @@ def one(job: tuple[str, int, float]) -> dict[str, Any]:
             }
             if method == "output-error":
                 fitted = r
-        if fitted is not None:  # held out: the demo mission, true vs identified vehicle
-            from importlib import resources
-
-            ident = check_vehicle_toml(
-                vehicle_toml(base, fitted, water_density_kg_m3=1025.0, name="ident", date="-"), "ident"
-            )
-            demo = _mission((resources.files("depthpilot") / "presets" / "demo-mission.toml").read_text())
-            runs = []
-            for v in (truth_vehicle, ident):
-                p = _preset(family, v, disturbance_n, None)
-                p = dataclasses.replace(
-                    p,
-                    sitl=dataclasses.replace(
-                        p.sitl, sensor=dataclasses.replace(p.sitl.sensor, seed=seed + 1000)
-                    ),
-                )
-                runs.append(run_inprocess(p.sitl, p.autopilot, demo, 90.0).depth_true_m)
-            out["heldout_rmse_m"] = float(np.sqrt(np.mean((runs[0] - runs[1]) ** 2)))
-            out["heldout_span_m"] = float(np.ptp(runs[0]))
+        if fitted is not None:
+            out.update(heldout(family, seed, disturbance_n, truth_vehicle, fitted))
     return out
+
+
+def heldout(
+    family: str, seed: int, disturbance_n: float, truth_vehicle: Any, fitted: Any
+) -> dict[str, float]:
+    """The demo mission (held out: not the plan) flown by the true and by the identified vehicle
+    (its vehicle file), with the same autopilot, whose model is the identified file (what a user
+    flies: no autopilot knows the true thrust gain), same sensor noise: the RMSE between the true
+    depths."""
+    from importlib import resources
+
+    from depthpilot.vehicle import load_vehicle
+    from harness.inprocess import run_inprocess
+    from identify.vehicle_file import check_vehicle_toml, vehicle_toml
+
+    base = load_vehicle(family)
+    ident = check_vehicle_toml(
+        vehicle_toml(base, fitted, water_density_kg_m3=1025.0, name="ident", date="-"), "ident"
+    )
+    demo = _mission((resources.files("depthpilot") / "presets" / "demo-mission.toml").read_text())
+    runs = []
+    for v in (truth_vehicle, ident):
+        p = _preset(family, v, disturbance_n, None, model_vehicle=ident)
+        p = dataclasses.replace(
+            p, sitl=dataclasses.replace(p.sitl, sensor=dataclasses.replace(p.sitl.sensor, seed=seed + 1000))
+        )
+        runs.append(run_inprocess(p.sitl, p.autopilot, demo, 90.0).depth_true_m)
+    return {
+        "heldout_rmse_m": float(np.sqrt(np.mean((runs[0] - runs[1]) ** 2))),
+        "heldout_span_m": float(np.ptp(runs[0])),
+    }
+
+
+def _reheldout(row: dict[str, Any]) -> dict[str, Any]:
+    """:func:`heldout` again from a stored row's output-error estimates (no flight, no fit)."""
+    from identify.result import Estimate, Identification
+
+    oe = row["methods"].get("output-error", {})
+    if "estimates" not in oe:
+        return row
+    est = {k: Estimate(v["value"], v["se"]) for k, v in oe["estimates"].items()}
+    fitted = Identification(
+        method="output-error",
+        estimates=est,
+        covariance=[],
+        uncertainty="stored",
+        samples=0,
+        segments=0,
+        duration_s=0.0,
+        residual_rms_m=0.0,
+        outliers=0,
+        sources=(),
+        seconds=0.0,
+        anchor="down=1",
+    )
+    truth_vehicle, _ = draw(row["family"], row["seed"])
+    return {
+        **row,
+        **heldout(row["family"], row["seed"], row.get("disturbance_n", 0.0), truth_vehicle, fitted),
+    }
 
 
 def summarize(results: list[dict[str, Any]]) -> dict[str, Any]:
@@ -207,7 +260,9 @@ def summarize(results: list[dict[str, Any]]) -> dict[str, Any]:
             per: dict[str, Any] = {
                 "identified": len(ok),
                 "refused": [
-                    r["methods"][method]["refused"] for r in rows if "refused" in r["methods"].get(method, {})
+                    r["methods"][method]["refused"]
+                    for r in rows
+                    if "refused" in r["methods"].get(method, {})
                 ],
             }
             for name in (
@@ -218,12 +273,17 @@ def summarize(results: list[dict[str, Any]]) -> dict[str, Any]:
                 "gain_up",
                 "time_constant_s",
                 "delay_s",
+                "latency_s",
                 "noise_m",
             ):
                 errs, covered, counted = [], 0, 0
                 for r in ok:
                     e, tv = r["methods"][method]["estimates"][name], r["truth"][name]
-                    scale = abs(tv) if name not in ("net_buoyancy_n", "time_constant_s", "delay_s") else 1.0
+                    scale = (
+                        abs(tv)
+                        if name not in ("net_buoyancy_n", "time_constant_s", "delay_s", "latency_s")
+                        else 1.0
+                    )
                     errs.append(abs(e["value"] - tv) / scale if scale else math.nan)
                     if math.isfinite(e["se"]):
                         counted += 1
@@ -232,7 +292,7 @@ def summarize(results: list[dict[str, Any]]) -> dict[str, Any]:
                     "median_error": statistics.median(errs) if errs else math.nan,
                     "p90_error": float(np.percentile(errs, 90)) if errs else math.nan,
                     "error_unit": "relative"
-                    if name not in ("net_buoyancy_n", "time_constant_s", "delay_s")
+                    if name not in ("net_buoyancy_n", "time_constant_s", "delay_s", "latency_s")
                     else ("N" if name == "net_buoyancy_n" else "s"),
                     "coverage": covered / counted if counted else math.nan,
                     "covered": covered,
@@ -252,26 +312,42 @@ def summarize(results: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-NAMES = ("mass_kg", "linear_damping_kg_s", "quadratic_damping_kg_m", "net_buoyancy_n", "gain_up",
-         "time_constant_s", "delay_s", "noise_m")
+NAMES = (
+    "mass_kg",
+    "linear_damping_kg_s",
+    "quadratic_damping_kg_m",
+    "net_buoyancy_n",
+    "gain_up",
+    "time_constant_s",
+    "delay_s",
+    "latency_s",
+    "noise_m",
+)
 
 
 def markdown(summary: dict[str, Any]) -> str:
     """The summary as the tables docs/identification.md quotes."""
     lines = []
     for family, fam in summary.items():
-        lines += [f"**{family}** ({fam['vehicles']} vehicles; held-out demo mission, true vs identified "
-                  f"vehicle: depth RMSE median {fam['heldout_rmse_m']['median'] * 1e3:.2f} mm, "
-                  f"max {fam['heldout_rmse_m']['max'] * 1e3:.2f} mm)", "",
-                  "| parameter | output error: median / p90 error | coverage of its 95 % interval "
-                  "| equation error: median / p90 error | coverage |", "|---|---|---|---|---|"]
+        lines += [
+            f"**{family}** ({fam['vehicles']} vehicles; held-out demo mission, true vs identified "
+            f"vehicle: depth RMSE median {fam['heldout_rmse_m']['median'] * 1e3:.2f} mm, "
+            f"max {fam['heldout_rmse_m']['max'] * 1e3:.2f} mm)",
+            "",
+            "| parameter | output error: median / p90 error | coverage of its 95 % interval "
+            "| equation error: median / p90 error | coverage |",
+            "|---|---|---|---|---|",
+        ]
         for name in NAMES:
             cells = [name]
             for method in ("output-error", "equation-error"):
                 e = fam[method][name]
                 unit = e["error_unit"]
-                fmt = (lambda v: f"{v * 100:.2f} %") if unit == "relative" else (
-                    (lambda v: f"{v * 1e3:.1f} ms") if unit == "s" else (lambda v: f"{v:.3f} N"))
+                fmt = (
+                    (lambda v: f"{v * 100:.2f} %")
+                    if unit == "relative"
+                    else ((lambda v: f"{v * 1e3:.1f} ms") if unit == "s" else (lambda v: f"{v:.3f} N"))
+                )
                 cells.append(f"{fmt(e['median_error'])} / {fmt(e['p90_error'])}")
                 cov = e["coverage"]
                 if cov != cov:
@@ -280,15 +356,19 @@ def markdown(summary: dict[str, Any]) -> str:
                     from statsmodels.stats.proportion import proportion_confint
 
                     lo, hi = proportion_confint(e["covered"], e["counted"], method="wilson")
-                    cells.append(f"{cov * 100:.0f} % ({e['covered']}/{e['counted']}; Wilson 95 % "
-                                 f"{lo * 100:.0f}-{hi * 100:.0f} %)")
+                    cells.append(
+                        f"{cov * 100:.0f} % ({e['covered']}/{e['counted']}; Wilson 95 % "
+                        f"{lo * 100:.0f}-{hi * 100:.0f} %)"
+                    )
             lines.append("| " + " | ".join(cells) + " |")
         for method in ("output-error", "equation-error"):
             m = fam[method]
             lines.append("")
-            lines.append(f"{method}: {m['identified']} identified, {len(m['refused'])} refused"
-                         + (f" ({'; '.join(sorted(set(m['refused'])))})" if m["refused"] else "")
-                         + f"; median {m['seconds_median']:.1f} s per fit")
+            lines.append(
+                f"{method}: {m['identified']} identified, {len(m['refused'])} refused"
+                + (f" ({'; '.join(sorted(set(m['refused'])))})" if m["refused"] else "")
+                + f"; median {m['seconds_median']:.1f} s per fit"
+            )
         lines.append("")
     return "\n".join(lines)
 
@@ -301,7 +381,18 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--report", action="store_true", help="print --out's tables as markdown (no flights)")
+    ap.add_argument(
+        "--reheldout",
+        action="store_true",
+        help="fly --out's held-out comparisons again from its stored estimates (no fits)",
+    )
     args = ap.parse_args()
+    if args.reheldout:
+        doc = json.loads(args.out.read_text())
+        with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
+            doc["results"] = pool.map(_reheldout, doc["results"], chunksize=1)
+        doc["summary"] = summarize(doc["results"])
+        args.out.write_text(json.dumps(doc, indent=1))
     if args.report:
         print(markdown(summarize(json.loads(args.out.read_text())["results"])))
         return 0
