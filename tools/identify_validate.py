@@ -11,7 +11,8 @@ same autopilot and report the RMSE between their depth responses.
     python -m tools.identify_validate --vehicles 30 --out /tmp/ident.json [--disturbance-n 1.0] [--workers 2]
 
 Calm water by default (no disturbance force: a pool); ``--disturbance-n`` adds the presets'
-random force (piecewise constant every 0.1 s) of that amplitude for the whole flight.
+random force (piecewise constant every 0.1 s) of that amplitude for the whole flight,
+``--current-sigma-n`` a slow current (a tether pulled by it: 30 s correlation) of that sigma.
 """
 
 from __future__ import annotations
@@ -89,7 +90,12 @@ def draw(family: str, seed: int) -> tuple[Any, dict[str, float]]:
 
 
 def _preset(
-    family: str, vehicle: Any, disturbance_n: float, plan_speed: float | None, model_vehicle: Any = None
+    family: str,
+    vehicle: Any,
+    disturbance_n: float,
+    plan_speed: float | None,
+    model_vehicle: Any = None,
+    current_sigma_n: float = 0.0,
 ) -> Any:
     from harness.presets import load_preset
 
@@ -100,7 +106,11 @@ def _preset(
     sitl = dataclasses.replace(
         pre.sitl,
         disturbance=dataclasses.replace(
-            pre.sitl.disturbance, amplitude_n=disturbance_n, start_s=0.0, stop_s=1e9
+            pre.sitl.disturbance,
+            amplitude_n=disturbance_n,
+            start_s=0.0,
+            stop_s=1e9,
+            slow_sigma_n=current_sigma_n,
         ),
         sensor=dataclasses.replace(pre.sitl.sensor, noise_depth_m=vehicle.sensor.noise_depth_m),
     )
@@ -128,7 +138,7 @@ def _mission(text: str) -> Any:
     return Mission.from_legs(decode_items(loads_toml(text), math.inf))
 
 
-def one(job: tuple[str, int, float]) -> dict[str, Any]:
+def one(job: tuple[str, int, float, float]) -> dict[str, Any]:
     """Fly, identify and predict one drawn vehicle."""
     from depthpilot.vehicle import load_vehicle
     from harness.inprocess import run_inprocess
@@ -138,15 +148,18 @@ def one(job: tuple[str, int, float]) -> dict[str, Any]:
     from identify.plan import duration_s, mission_toml, plan, top_speed_m_s
     from identify.result import NotIdentifiableError
 
-    family, seed, disturbance_n = job
+    family, seed, disturbance_n, current_sigma_n = job
     truth_vehicle, truth = draw(family, seed)
     base = load_vehicle(family)
     legs = plan(base)
-    pre = _preset(family, truth_vehicle, disturbance_n, top_speed_m_s(base))
+    pre = _preset(
+        family, truth_vehicle, disturbance_n, top_speed_m_s(base), current_sigma_n=current_sigma_n
+    )
     out: dict[str, Any] = {
         "family": family,
         "seed": seed,
         "disturbance_n": disturbance_n,
+        "current_sigma_n": current_sigma_n,
         "truth": truth,
         "methods": {},
     }
@@ -185,12 +198,17 @@ def one(job: tuple[str, int, float]) -> dict[str, Any]:
             if method == "output-error":
                 fitted = r
         if fitted is not None:
-            out.update(heldout(family, seed, disturbance_n, truth_vehicle, fitted))
+            out.update(heldout(family, seed, disturbance_n, truth_vehicle, fitted, current_sigma_n))
     return out
 
 
 def heldout(
-    family: str, seed: int, disturbance_n: float, truth_vehicle: Any, fitted: Any
+    family: str,
+    seed: int,
+    disturbance_n: float,
+    truth_vehicle: Any,
+    fitted: Any,
+    current_sigma_n: float = 0.0,
 ) -> dict[str, float]:
     """The demo mission (held out: not the plan) flown by the true and by the identified vehicle
     (its vehicle file), with the same autopilot, whose model is the identified file (what a user
@@ -209,7 +227,7 @@ def heldout(
     demo = _mission((resources.files("depthpilot") / "presets" / "demo-mission.toml").read_text())
     runs = []
     for v in (truth_vehicle, ident):
-        p = _preset(family, v, disturbance_n, None, model_vehicle=ident)
+        p = _preset(family, v, disturbance_n, None, model_vehicle=ident, current_sigma_n=current_sigma_n)
         p = dataclasses.replace(
             p, sitl=dataclasses.replace(p.sitl, sensor=dataclasses.replace(p.sitl.sensor, seed=seed + 1000))
         )
@@ -245,7 +263,14 @@ def _reheldout(row: dict[str, Any]) -> dict[str, Any]:
     truth_vehicle, _ = draw(row["family"], row["seed"])
     return {
         **row,
-        **heldout(row["family"], row["seed"], row.get("disturbance_n", 0.0), truth_vehicle, fitted),
+        **heldout(
+            row["family"],
+            row["seed"],
+            row.get("disturbance_n", 0.0),
+            truth_vehicle,
+            fitted,
+            row.get("current_sigma_n", 0.0),
+        ),
     }
 
 
@@ -378,6 +403,12 @@ def main() -> int:
     ap.add_argument("--vehicles", type=int, default=30, help="per family (default 30: 60 in all)")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--disturbance-n", type=float, default=0.0)
+    ap.add_argument(
+        "--current-sigma-n",
+        type=float,
+        default=0.0,
+        help="a slow current (Ornstein-Uhlenbeck, 30 s correlation) of this sigma (N)",
+    )
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--report", action="store_true", help="print --out's tables as markdown (no flights)")
@@ -396,7 +427,11 @@ def main() -> int:
     if args.report:
         print(markdown(summarize(json.loads(args.out.read_text())["results"])))
         return 0
-    jobs = [(f, args.first_seed + i, args.disturbance_n) for i in range(args.vehicles) for f in FAMILIES]
+    jobs = [
+        (f, args.first_seed + i, args.disturbance_n, args.current_sigma_n)
+        for i in range(args.vehicles)
+        for f in FAMILIES
+    ]
     t0 = time.perf_counter()
     with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
         results = pool.map(one, jobs, chunksize=1)
