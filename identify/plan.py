@@ -26,7 +26,7 @@ from depthpilot.vehicle import VehicleSpec
 TOP_SPEED_SHARE = 0.6
 PLAN_ACCEL_M_S2 = 0.5
 """The trajectory acceleration limit to fly the plan with (TRAJ_ACC): the accelerations measure
-the mass (at the presets' 0.1 m/s^2 its interval is three times wider)."""
+the mass (at the presets' 0.1 m/s^2 its interval is 1.5 times wider: tools/identify_accel.py)."""
 SPEED_SHARES = (0.25, 0.5, 1.0)
 
 

@@ -11,7 +11,8 @@ environment, no extras, and checks, in that environment, that
 * ``depthpilot-sitl`` and ``depthpilot-autopilot`` fly in lockstep with a Zenoh peer, and the ground
   station's flight commands work against them: ``vehicles``, ``param get``, ``mission upload``,
   ``arm``, ``mission start``, ``log``, ``status --once``, then ``analyze --json`` of the log;
-* a command that needs an extra (``campaign``, ``demo``) says so in one line and exits 1.
+* a command that needs an extra (``campaign``, ``demo``, ``identify``) says so in one line and exits 1
+  (``identify plan`` needs none).
 
 Prints one line per check; exit 1 at the first failure. Its own processes run on free ports, with
 their parameter files in the temporary directory.
@@ -103,8 +104,16 @@ def check(work: Path, say: Callable[[str], None] = print) -> None:
         raise BaseInstallError(f"analyze: {report['samples']} samples in the log")
     say(f"analyze --json: {report['samples']} samples, RMSE {report['rmse_m']:.4f} m")
 
+    plan = work / "plan.toml"
+    _ok(_run([str(bin_dir / "depthpilot-ground"), "identify", "plan", "--vehicle", "bluerov2", "--out",
+              str(plan)], cwd=work), "identify plan")
+    if "[mission]" not in plan.read_text():
+        raise BaseInstallError("identify plan wrote no mission")
+    say("identify plan: the excitation mission, without any extra")
+
     for argv, extra in ((("campaign", str(ROOT / "campaigns" / "robustness.toml"), "--out", str(work / "c")),
-                         "campaign"), (("demo", "--out", str(work / "d")), "plots")):
+                         "campaign"), (("demo", "--out", str(work / "d")), "plots"),
+                        (("identify", str(tlog), "--out", str(work / "v.toml")), "identify")):
         proc = _run([str(bin_dir / "depthpilot-ground"), *argv], cwd=work)
         lines = proc.stderr.strip().splitlines()
         if proc.returncode != 1 or len(lines) != 1 or f"depthpilot[{extra}]" not in lines[0]:
