@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from campaign.runner import RunTask, make_plan, run_batch, tasks_of
+from campaign.runner import CampaignPlan, RunTask, make_plan, run_batch, tasks_of
 from campaign.spec import CampaignSpec
 from campaign.store import CampaignStore
 from depthpilot.config import ConfigError
@@ -131,23 +131,56 @@ def worker_count(client: Any) -> int:
     return sum(int(w.get("nthreads", 1)) for w in info.get("workers", {}).values()) or 1
 
 
+def fly_tasks(client: Any, plan: CampaignPlan, tasks: Sequence[RunTask], size: int,
+              on_rows: Callable[[list[dict[str, Any]]], None]) -> None:
+    """Fly ``tasks`` on ``client``'s workers in batches of ``size``: ``plan`` is scattered once,
+    ``on_rows`` gets each finished batch's rows as it arrives (in completion order). Ctrl-C cancels
+    what is in flight and is re-raised."""
+    from distributed import as_completed
+
+    if not tasks:
+        return
+    plan_future = client.scatter(plan, broadcast=True, hash=False)
+    tag = f"{os.getpid()}-{time.time_ns()}"
+    futures = [client.submit(run_batch, plan_future, batch, pure=False, key=f"campaign-batch-{tag}-{i}")
+               for i, batch in enumerate(_batches(tasks, size))]
+    try:
+        for future in as_completed(futures):
+            rows = future.result()
+            future.release()
+            on_rows(rows)
+    except KeyboardInterrupt:
+        client.cancel(futures)
+        raise
+    finally:
+        del futures
+
+
+@contextmanager
+def _client_or(client: Any | None, options: EngineOptions) -> Iterator[Any]:
+    if client is not None:
+        yield client
+        return
+    with dask_client(options) as own:
+        yield own
+
+
 def run_campaign(spec: CampaignSpec, out_dir: Path, options: EngineOptions, *, resume: bool = False,
                  on_progress: Callable[[Progress], None] | None = None,
                  on_start: Callable[[int, int, int], None] | None = None,
-                 on_warning: Callable[[str], None] | None = None) -> CampaignRun:
+                 on_warning: Callable[[str], None] | None = None, client: Any | None = None) -> CampaignRun:
     """Fly every missing run of ``spec`` into ``out_dir``; merge ``runs.parquet`` at the end (also
     after Ctrl-C, which is re-raised as ``KeyboardInterrupt`` once what finished is stored).
 
     Nothing is written before the SPEC is resolved and the cluster is up, so a bad SPEC or an
     unreachable scheduler leaves no directory behind. A damaged part found on --resume is set
-    aside (``*.damaged``) with a warning and its runs are flown again."""
-    from distributed import as_completed
-
+    aside (``*.damaged``) with a warning and its runs are flown again. ``client``: an open Dask
+    client to fly on (``options`` is then unused)."""
     plan = make_plan(spec)
     store = CampaignStore(out_dir, spec)
     store.check(resume=resume)
     t0 = time.perf_counter()
-    with dask_client(options) as client:
+    with _client_or(client, options) as client_:
         store.open(resume=resume)
         stored = store.read_parts()
         for path, why in store.set_aside_damaged():
@@ -158,33 +191,28 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, options: EngineOptions, *, r
         tasks = [t for t in tasks_of(spec) if (names[t.arm], t.sample) not in done]
         total = spec.settings.runs * len(spec.arms)
         skipped = total - len(tasks)
-        failed = sum(1 for status in stored["status"].to_pylist() if status != "ok")
-        flown = 0
-        workers = worker_count(client)
+        counts = {"flown": 0, "failed": sum(1 for status in stored["status"].to_pylist() if status != "ok")}
+        workers = worker_count(client_)
         size = batch_size(len(tasks), workers, spec.settings.batch_size)
         if on_start is not None:
             on_start(skipped, total, workers)
         if not tasks:
             store.merge()
-            return CampaignRun(0, skipped, total, failed, 0.0, workers, size)
-        plan_future = client.scatter(plan, broadcast=True, hash=False)
-        tag = f"{os.getpid()}-{time.time_ns()}"
-        futures = [client.submit(run_batch, plan_future, batch, pure=False, key=f"campaign-batch-{tag}-{i}")
-                   for i, batch in enumerate(_batches(tasks, size))]
+            return CampaignRun(0, skipped, total, counts["failed"], 0.0, workers, size)
+
+        def stored_rows(rows: list[dict[str, Any]]) -> None:
+            store.write_part(rows)
+            counts["flown"] += len(rows)
+            counts["failed"] += sum(1 for r in rows if r["status"] != "ok")
+            if on_progress is not None:
+                on_progress(Progress(skipped + counts["flown"], total, counts["failed"],
+                                     time.perf_counter() - t0))
+
         try:
-            for future in as_completed(futures):
-                rows = future.result()
-                store.write_part(rows)
-                future.release()
-                flown += len(rows)
-                failed += sum(1 for r in rows if r["status"] != "ok")
-                if on_progress is not None:
-                    on_progress(Progress(skipped + flown, total, failed, time.perf_counter() - t0))
+            fly_tasks(client_, plan, tasks, size, stored_rows)
         except KeyboardInterrupt:
-            client.cancel(futures)
             store.merge()
             raise
-        finally:
-            del futures
     store.merge()
-    return CampaignRun(flown, skipped, total, failed, time.perf_counter() - t0, workers, size)
+    return CampaignRun(counts["flown"], skipped, total, counts["failed"], time.perf_counter() - t0, workers,
+                       size)

@@ -256,8 +256,11 @@ class ArmSpec:
     folder); None: the preset's."""
     model_vehicle: str | None = None
     """The autopilot's model of the vehicle, if not ``vehicle`` itself (a deliberate mismatch)."""
+    params_file: str | None = None
+    """A parameter file (``{"version": 1, "params": {...}}``, what ``--params-file`` and ``tune``
+    write), resolved against the SPEC's folder; its values apply first, then ``params``."""
 
-    _KEYS = ("name", "preset", "controller", "estimator", "params", "vehicle", "model_vehicle")
+    _KEYS = ("name", "preset", "controller", "estimator", "params", "vehicle", "model_vehicle", "params_file")
 
     @classmethod
     def from_table(cls, table: Any, index: int) -> ArmSpec:
@@ -292,8 +295,11 @@ class ArmSpec:
             if value is not None and (not isinstance(value, str) or not value):
                 raise ConfigError(f"{w}.{key}: expected a vehicle name or file, got {value!r}")
             vehicles[key] = value
+        params_file = table.get("params_file")
+        if params_file is not None and (not isinstance(params_file, str) or not params_file):
+            raise ConfigError(f"{w}.params_file: expected a file name, got {params_file!r}")
         return cls(name=name, preset=table["preset"], controller=table["controller"], estimator=estimator,
-                   params=params, **vehicles)
+                   params=params, params_file=params_file, **vehicles)
 
 
 @dataclass(frozen=True, slots=True)
@@ -332,6 +338,11 @@ class CampaignSpec:
             except OSError as exc:
                 raise ConfigError(f"campaign.mission: {path}: {exc.strerror}") from None
         for arm in self.arms:
+            if arm.params_file is not None:
+                try:
+                    digest.update(b"\0params\0" + Path(arm.params_file).read_bytes())
+                except OSError as exc:
+                    raise ConfigError(f"arm {arm.name}: {arm.params_file}: {exc.strerror}") from None
             for source in (arm.vehicle, arm.model_vehicle):
                 if source is None:
                     continue
@@ -436,15 +447,47 @@ def _resolve_vehicles(arm: ArmSpec, index: int, base_dir: Path) -> ArmSpec:
             except ConfigError as exc:
                 raise ConfigError(f"arm[{index}].{key}: {exc}") from None
         resolved[key] = value
-    return dataclasses.replace(arm, vehicle=resolved["vehicle"], model_vehicle=resolved["model_vehicle"])
+    arm = dataclasses.replace(arm, vehicle=resolved["vehicle"], model_vehicle=resolved["model_vehicle"])
+    if arm.params_file is None:
+        return arm
+    path = (base_dir / arm.params_file).resolve()
+    inline = dict(arm.params)
+    saved = read_params_file(path, f"arm[{index}].params_file")
+    merged = {**saved, **inline}
+    return dataclasses.replace(arm, params_file=str(path), params=tuple(merged.items()))
+
+
+def read_params_file(path: Path, where: str) -> dict[str, float]:
+    """The ``params`` of a parameter file (``--params-file``'s JSON, version 1); names and values are
+    checked when the arm is resolved, as PARAM_SET would check them."""
+    import json
+
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"{where}: {path}: {exc.strerror}") from None
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{where}: {path}: not valid JSON: {exc}") from None
+    if not isinstance(doc, dict) or doc.get("version") != 1 or not isinstance(doc.get("params"), dict):
+        raise ConfigError(f"{where}: {path}: expected {{\"version\": 1, \"params\": {{NAME: value}}}}")
+    return {str(k): _number(v, f"{where}: {path}: {k}") for k, v in doc["params"].items()}
 
 
 def spec_from_toml(text: str, base_dir: Path, where: str = "<spec>") -> CampaignSpec:
     """Parse and validate a SPEC; :class:`ConfigError` names the first bad key."""
+    return spec_from_doc(parse_toml(text, where), text, base_dir, where)
+
+
+def parse_toml(text: str, where: str) -> dict[str, Any]:
+    """The TOML document, or :class:`ConfigError` naming ``where`` and the line."""
     try:
-        doc = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{where}: {exc}") from None
+
+
+def spec_from_doc(doc: Mapping[str, Any], text: str, base_dir: Path, where: str = "<spec>") -> CampaignSpec:
+    """Validate a parsed SPEC (``text`` is kept with it: its hash guards ``--resume``)."""
     _unknown(doc, ("campaign", "arm", "factors"), where)
     if "campaign" not in doc:
         raise ConfigError(f"{where}: missing [campaign] table")

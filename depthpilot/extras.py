@@ -4,7 +4,9 @@ The base install runs the three processes and the ground station's flight comman
 (pyproject.toml, ``dependencies``); the rest lives in extras, imported where it is used:
 
 * ``plots``: matplotlib (figures of ``analyze --plot``, ``demo``, ``paper``, campaign reports);
-* ``campaign``: Dask, pyarrow, scipy (campaigns: sampling, statistics, Parquet, the cluster);
+* ``campaign``: Dask, pyarrow, scipy, statsmodels, SALib (campaigns: sampling, statistics, Parquet,
+  the cluster);
+* ``tune``: the campaign's and Optuna, cmaes (``tune``: the search, its SQLite study);
 * ``filterpy``: filterpy (the reference Kalman backend; the vehicle runs its equations in scalar form);
 * ``identify``: scipy, statsmodels, filterpy (``identify``: the fits, their statistics, the smoother);
 * ``test``: all of them and the test tools.
@@ -22,12 +24,17 @@ EXTRA_OF_MODULE: dict[str, str] = {
     "scipy": "campaign",
     "statsmodels": "campaign",
     "filterpy": "filterpy",
+    "SALib": "campaign",
+    "optuna": "tune",
+    "cmaes": "tune",
 }
 """Top-level module name -> the extra that installs it."""
 
 
 COMMAND_EXTRAS: dict[str, tuple[str, frozenset[str]]] = {
     "identify": ("identify", frozenset({"scipy", "statsmodels", "filterpy"})),
+    "tune": ("tune", frozenset({"dask", "distributed", "pyarrow", "scipy", "statsmodels", "SALib", "optuna",
+                                "cmaes"})),
 }
 """Commands whose own extra installs a module another extra also has: command -> (extra, modules)."""
 
