@@ -18,9 +18,19 @@ from typing import Any
 
 import numpy as np
 
-from campaign.runner import METRICS, CampaignPlan, RunTask, Status, fly, make_plan
+from campaign.runner import METRICS, OPERATION, CampaignPlan, RunTask, Status, fly, make_plan
 from campaign.spec import FACTORS, CampaignSpec
-from campaign.stats import QUANTILES, mcnemar_p, paired, percentiles, sobol_first_order, spearman
+from campaign.stats import (
+    QUANTILES,
+    logrank_p,
+    mcnemar_p,
+    paired,
+    percentiles,
+    rank_sensitivity,
+    spearman,
+    survival,
+)
+from depthpilot.config import ConfigError
 
 FAILURES = tuple(s.value for s in Status if s is not Status.OK)
 _FLEW = np.array([Status.ERROR.value, Status.NAN.value], dtype=object)
@@ -50,7 +60,7 @@ class ArmTable:
 def arm_tables(cols: Mapping[str, np.ndarray], spec: CampaignSpec) -> list[ArmTable]:
     """Split the result columns by arm, aligned on the sample index."""
     n = spec.settings.runs
-    names = [f.name for f in spec.factors] + list(METRICS) + ["wall_s"]
+    names = [f.name for f in spec.factors] + list(METRICS) + list(OPERATION) + ["wall_s"]
     out = []
     for arm in spec.arms:
         sel = cols["arm"] == arm.name
@@ -60,7 +70,8 @@ def arm_tables(cols: Mapping[str, np.ndarray], spec: CampaignSpec) -> list[ArmTa
         values = {}
         for c in names:
             v = np.full(n, math.nan)
-            v[idx] = cols[c][sel].astype(float)
+            if c in cols:  # (operation columns: absent from a table written before they existed)
+                v[idx] = cols[c][sel].astype(float)
             values[c] = v
         out.append(ArmTable(arm.name, status, values))
     return out
@@ -72,8 +83,16 @@ def _fmt(x: float, digits: int = 4) -> str:
     return f"{x:.{digits}g}"
 
 
-def summary_rows(arms: Sequence[ArmTable]) -> list[dict[str, Any]]:
-    """One row per arm: runs, failure rate and counts by reason, percentiles of every metric."""
+def censor_time_s(settings: Any) -> float:
+    """The latest convergence time a run can have (it must then hold for convergence_hold_s): runs
+    that never converged are censored there."""
+    return float(settings.duration_s - settings.convergence_hold_s)
+
+
+def summary_rows(arms: Sequence[ArmTable], censor_s: float | None = None) -> list[dict[str, Any]]:
+    """One row per arm: runs, failure rate and counts by reason, percentiles of every metric; with
+    ``censor_s``, the Kaplan-Meier median convergence time and its 95 % interval over every run that
+    flew (never converged: censored)."""
     rows = []
     for a in arms:
         present = a.status != ""
@@ -86,6 +105,10 @@ def summary_rows(arms: Sequence[ArmTable]) -> list[dict[str, Any]]:
             p = percentiles(a.values[m][a.flew])
             for key in ("n", *(q for q, _ in QUANTILES), "max"):
                 row[f"{m}_{key}"] = p[key]
+        if censor_s is not None:
+            km = survival(a.values["t_converge_s"][a.flew], censor_s)
+            row.update({"km_converged": km.converged, "km_censored": km.censored, "km_median_s": km.median_s,
+                        "km_median_lo_s": km.median_ci_s[0], "km_median_hi_s": km.median_ci_s[1]})
         rows.append(row)
     return rows
 
@@ -103,38 +126,51 @@ def holm(p_values: Sequence[float]) -> list[float]:
     return out
 
 
-def pair_rows(arms: Sequence[ArmTable], seed: int) -> list[dict[str, Any]]:
-    """Every pair of arms (B vs A, A listed first in the SPEC), every metric and the failures."""
+def pair_rows(arms: Sequence[ArmTable], seed: int, censor_s: float | None = None) -> list[dict[str, Any]]:
+    """Every pair of arms (B vs A, A listed first in the SPEC), every metric and the failures. With
+    ``censor_s``, convergence times are compared as survival curves over every sample both flew
+    (never converged: censored; Kaplan-Meier medians, log-rank p), not on the samples both converged."""
     rows: list[dict[str, Any]] = []
     for a, b in combinations(arms, 2):
         both = a.flew & b.flew
         for m in METRICS:
+            if m == "t_converge_s" and censor_s is not None:
+                ta, tb = a.values[m][both], b.values[m][both]
+                ka, kb = survival(ta, censor_s), survival(tb, censor_s)
+                rows.append({"a": a.name, "b": b.name, "metric": m, "n": int(both.sum()),
+                             "median_b_minus_a": kb.median_s - ka.median_s if math.isfinite(ka.median_s)
+                             and math.isfinite(kb.median_s) else math.nan, "ci95_lo": math.nan,
+                             "ci95_hi": math.nan, "wilcoxon_p": logrank_p(ta, tb, censor_s), "test": "logrank"})
+                continue
             r = paired(np.where(both, a.values[m], np.nan), np.where(both, b.values[m], np.nan), seed=seed)
             rows.append({"a": a.name, "b": b.name, "metric": m, "n": r.n, "median_b_minus_a": r.median_diff,
-                         "ci95_lo": r.ci_lo, "ci95_hi": r.ci_hi, "wilcoxon_p": r.wilcoxon_p})
+                         "ci95_lo": r.ci_lo, "ci95_hi": r.ci_hi, "wilcoxon_p": r.wilcoxon_p,
+                         "test": "wilcoxon"})
         present = (a.status != "") & (b.status != "")
         only_a, only_b, p = mcnemar_p(a.failed[present], b.failed[present])
         rows.append({"a": a.name, "b": b.name, "metric": "failed", "n": int(present.sum()),
                      "median_b_minus_a": float(only_b - only_a), "ci95_lo": math.nan, "ci95_hi": math.nan,
-                     "wilcoxon_p": p, "only_a_failed": only_a, "only_b_failed": only_b})
+                     "wilcoxon_p": p, "test": "mcnemar", "only_a_failed": only_a, "only_b_failed": only_b})
     for row, adjusted in zip(rows, holm([float(r["wilcoxon_p"]) for r in rows]), strict=True):
         row["p_holm"] = adjusted
     return rows
 
 
 def driver_rows(arms: Sequence[ArmTable], sampled: Sequence[str]) -> list[dict[str, Any]]:
-    """Spearman rho and first-order Sobol index of every sampled factor for every metric and for
-    failure (the 0/1 indicator), per arm."""
+    """Spearman rho and the rank-based first-order index (SALib RBD-FAST on the metric's ranks, with
+    its 95 % bootstrap half-width) of every sampled factor for every metric and for failure (the 0/1
+    indicator), per arm."""
     rows = []
     for a in arms:
         for target in (*METRICS, "failed"):
             y = a.failed.astype(float) if target == "failed" else np.where(a.flew, a.values[target], np.nan)
             if target == "failed":
                 y = np.where(a.status != "", y, np.nan)
-            for f in sampled:
-                x = a.values[f]
-                rows.append({"arm": a.name, "target": target, "factor": f, "spearman": spearman(x, y),
-                             "sobol_s1": sobol_first_order(x, y)})
+            x = np.column_stack([a.values[f] for f in sampled]) if sampled else np.empty((y.size, 0))
+            indices = rank_sensitivity(x, y) if sampled else []
+            for f, (s1, ci) in zip(sampled, indices, strict=True):
+                rows.append({"arm": a.name, "target": target, "factor": f, "spearman": spearman(a.values[f], y),
+                             "s1_rank": s1, "s1_rank_ci95": ci})
     return rows
 
 
@@ -270,7 +306,8 @@ def plot_failure_map(arms: Sequence[ArmTable], fx: str, fy: str, path: Path) -> 
 # -- the report --------------------------------------------------------------------------------------
 
 def _headline(summary: Sequence[Mapping[str, Any]]) -> list[str]:
-    head = ("| arm | runs | failed | not conv. | diverged | failsafe | nan/error | t_conv p50 / p95 (s) "
+    head = ("| arm | runs | failed | not conv. | diverged | failsafe | nan/error "
+            "| t_conv KM median [95 % CI] (s) "
             "| RMSE conv. p50 / p95 (cm) | max err p95 (cm) | peak thrust p95 (N) | chattering p50 (N/s) "
             "| energy p50 (N²s) |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
@@ -278,11 +315,78 @@ def _headline(summary: Sequence[Mapping[str, Any]]) -> list[str]:
         lines.append(
             f"| {r['arm']} | {r['runs']} | {100 * r['failure_rate']:.1f} % | {r['n_not_converged']} | "
             f"{r['n_diverged']} | {r['n_failsafe']} | {r['n_nan'] + r['n_error']} | "
-            f"{_fmt(r['t_converge_s_p50'], 3)} / {_fmt(r['t_converge_s_p95'], 3)} | "
+            f"{_km(r)} | "
             f"{_fmt(100 * r['rmse_converged_m_p50'], 3)} / {_fmt(100 * r['rmse_converged_m_p95'], 3)} | "
             f"{_fmt(100 * r['max_error_m_p95'], 3)} | {_fmt(r['peak_thrust_n_p95'], 3)} | "
             f"{_fmt(r['chattering_n_s_p50'], 3)} | {_fmt(r['energy_n2_s_p50'], 4)} |")
     return lines
+
+
+def _km(r: Mapping[str, Any]) -> str:
+    """The Kaplan-Meier median convergence time with its interval ('never' if half never converge)."""
+    if "km_median_s" not in r:
+        return f"{_fmt(r['t_converge_s_p50'], 3)}"
+    med = r["km_median_s"]
+    if not math.isfinite(med):
+        return "never (< half converged)"
+    hi = r["km_median_hi_s"]
+    return f"{_fmt(med, 3)} [{_fmt(r['km_median_lo_s'], 3)}, {_fmt(hi, 3) if math.isfinite(hi) else '–'}]"
+
+
+def in_operation(autopilot: Any, switching: np.ndarray, adaptive: np.ndarray) -> str:
+    """What an arm flies, from its config and its runs' :data:`~campaign.runner.OPERATION` medians:
+    a name by operation ("governed PD on s + ESO"), not by class ("tuned-asmc")."""
+    kind = autopilot.controller.value
+    sw = float(np.nanmedian(switching)) if np.isfinite(switching).any() else math.nan
+    ad = float(np.nanmedian(adaptive)) if np.isfinite(adaptive).any() else math.nan
+    if kind == "smc":
+        law = ("PD on s (inside its boundary layer throughout)" if sw < 0.005 else
+               f"sliding mode (outside its boundary layer {100 * sw:.0f} % of steps, median)")
+    elif kind == "asmc":
+        law = (f"adaptive SMC (theta range {ad:.3g}, median)" if ad >= 1e-3 else
+               "fixed-gain law on s (the ASMC does not adapt: theta range < 0.001)")
+    else:
+        law = {"sta": "super-twisting SMC", "pid": "PID cascade", "ardusub": "ArduSub's P-PI-PID cascade"}.get(
+            kind, kind)
+    est = autopilot.estimator.kind.value
+    tail = {"eso": " + ESO", "kalman": " + Kalman filter", "kalman_input": " + input-aware Kalman filter",
+            "none": " on the true states"}.get(est, f" + {est}")
+    return ("governed " if autopilot.governor.enabled else "") + law + tail
+
+
+def plot_survival(arms: Sequence[ArmTable], censor_s: float, path: Path) -> None:
+    """Kaplan-Meier curves of the convergence time, one per arm (never converged: censored)."""
+    from ground.plots import plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    for a, c in zip(arms, _colors(len(arms)), strict=True):
+        km = survival(a.values["t_converge_s"][a.flew], censor_s)
+        if km.time_s.size:
+            ax.step(np.concatenate([[0.0], km.time_s]), np.concatenate([[1.0], km.surviving]), where="post",
+                    color=c, label=f"{a.name} ({km.converged} conv., {km.censored} cens.)")
+    ax.axhline(0.5, color="gray", lw=0.8, ls=":")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("share not yet converged")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(f"Convergence, Kaplan-Meier (runs never converged censored at {censor_s:g} s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _operation_table(spec: CampaignSpec, plan: CampaignPlan | None, arms: Sequence[ArmTable]) -> list[str]:
+    try:
+        plan = plan or make_plan(spec)
+    except ConfigError:  # a SPEC that no longer resolves (e.g. a vehicle file since removed)
+        return []
+    md = ["What each arm flies, in operation (from its runs: `switching_share`, `adaptive_range` in "
+          "`runs.parquet`):", "", "| arm | controller | in operation |", "|---|---|---|"]
+    for a, ap in zip(arms, plan.arms, strict=True):
+        md.append(f"| {a.name} | {ap.autopilot.controller.value} | "
+                  f"{in_operation(ap.autopilot, a.values['switching_share'], a.values['adaptive_range'])} |")
+    return [*md, ""]
 
 
 def _vehicle_name(source: str) -> str:
@@ -297,8 +401,9 @@ def write_report(spec: CampaignSpec, cols: Mapping[str, np.ndarray], out_dir: Pa
     say = progress or (lambda text: None)
     arms = arm_tables(cols, spec)
     sampled = [f.name for f in spec.sampled]
-    summary = summary_rows(arms)
-    pairs = pair_rows(arms, spec.settings.seed)
+    censor = censor_time_s(spec.settings)
+    summary = summary_rows(arms, censor)
+    pairs = pair_rows(arms, spec.settings.seed, censor)
     drivers = driver_rows(arms, sampled)
     _write_csv(summary, out_dir / "summary.csv")
     _write_csv(pairs, out_dir / "pairs.csv")
@@ -321,6 +426,7 @@ def write_report(spec: CampaignSpec, cols: Mapping[str, np.ndarray], out_dir: Pa
                                   if a.params else "") + ")"
                                for a in spec.arms) + ".", "",
           "## Headline", "", *_headline(summary), "",
+          *_operation_table(spec, plan, arms),
           "Percentiles are over the runs that flew to the end; a run that never converged has no convergence "
           "time and counts in *not conv.* (full table: `summary.csv`).", ""]
     md += ["## Percentiles per metric", ""]
@@ -331,9 +437,23 @@ def write_report(spec: CampaignSpec, cols: Mapping[str, np.ndarray], out_dir: Pa
             md.append(f"| {r['arm']} | {int(r[f'{m}_n'])} | " + " | ".join(
                 _fmt(r[f"{m}_{k}"]) for k in ("p5", "p50", "p95", "p99", "max")) + " |")
         md.append("")
-    md += ["## Pairwise comparisons (paired samples)", "",
+    md += ["## Convergence", "",
+           "Convergence times as survival curves: Kaplan-Meier over every run that flew, a run that never "
+           f"converged censored at {censor:g} s (the last time it could have: duration - hold), so an arm "
+           "is not judged on the runs it happened to converge (scipy.stats.ecdf; median with the 95 % "
+           "interval from the curve's log-log band). Criterion: "
+           + (f"the error's RMS over every {s.convergence_window_s:g} s window stays under "
+              f"{100 * s.convergence_band_m:g} cm to the end" if s.convergence_window_s else
+              f"|error| stays under {100 * s.convergence_band_m:g} cm to the end")
+           + f", for at least {s.convergence_hold_s:g} s.", "",
+           "| arm | converged | censored | median (s) [95 % CI] |", "|---|---|---|---|"]
+    for r in summary:
+        md.append(f"| {r['arm']} | {r['km_converged']} | {r['km_censored']} | {_km(r)} |")
+    md += ["", "## Pairwise comparisons (paired samples)", "",
            "B - A: median difference with a 95 % bootstrap interval (2,000 resamples) and the Wilcoxon "
-           "signed-rank p-value; for failures, the samples only A / only B failed and the exact McNemar p. "
+           "signed-rank p-value; for convergence time, the difference of the Kaplan-Meier medians and the "
+           "log-rank p over every sample both flew; for failures, the samples only A / only B failed and the "
+           "exact McNemar p. "
            "p (Holm): adjusted for every test of this table (Holm-Bonferroni, statsmodels), the one to read "
            "when many pairs are compared. All pairs: `pairs.csv`.", "",
            "| A | B | metric | n | median B - A | 95 % CI | p | p (Holm) |",
@@ -349,20 +469,23 @@ def write_report(spec: CampaignSpec, cols: Mapping[str, np.ndarray], out_dir: Pa
                       f"[{_fmt(r['ci95_lo'])}, {_fmt(r['ci95_hi'])}] | {_fmt(r['wilcoxon_p'], 3)} | "
                       f"{_fmt(r['p_holm'], 3)} |")
     md += ["", "## What drives each metric", "",
-           "The factor with the largest first-order Sobol index (given-data estimate) per arm and target, with "
-           "its Spearman rho; all factors: `drivers.csv`.", "",
-           "| arm | target | strongest factor (S1, rho) | second (S1, rho) |", "|---|---|---|---|"]
+           "The factor with the largest first-order index per arm and target: SALib's RBD-FAST on the "
+           "metric's ranks (robust to a heavy tail: one diverged run does not wipe out the others), with "
+           "the half-width of its 95 % bootstrap interval (200 resamples) and the Spearman rho; all factors: "
+           "`drivers.csv`. An index whose interval reaches 0 is not distinguished from no effect.", "",
+           "| arm | target | strongest factor (S1 ± CI, rho) | second (S1 ± CI, rho) |", "|---|---|---|---|"]
     for a in arms:
         for target in (*METRICS, "failed"):
             rs = [r for r in drivers if r["arm"] == a.name and r["target"] == target]
-            rs.sort(key=lambda r: -(r["sobol_s1"] if math.isfinite(r["sobol_s1"]) else -1.0))
-            if not any(math.isfinite(r["sobol_s1"]) for r in rs):
+            rs.sort(key=lambda r: -(r["s1_rank"] if math.isfinite(r["s1_rank"]) else -1.0))
+            if not any(math.isfinite(r["s1_rank"]) for r in rs):
                 why = ("every run failed" if target == "failed" and a.failed.all() else
                        "no run failed" if target == "failed" else "no value" if not a.flew.any()
                        else "too few values or constant")
                 md.append(f"| {a.name} | {target} | – ({why}) | |")
                 continue
-            cells = [f"{r['factor']} ({_fmt(r['sobol_s1'], 2)}, {_fmt(r['spearman'], 2)})" for r in rs[:2]]
+            cells = [f"{r['factor']} ({_fmt(r['s1_rank'], 2)} ± {_fmt(r['s1_rank_ci95'], 2)}, "
+                     f"{_fmt(r['spearman'], 2)})" for r in rs[:2]]
             md.append(f"| {a.name} | {target} | " + " | ".join(cells + [""] * (2 - len(cells))) + " |")
     md.append("")
     if plots:
@@ -370,7 +493,8 @@ def write_report(spec: CampaignSpec, cols: Mapping[str, np.ndarray], out_dir: Pa
 
         say("plots")
         plot_cdfs(arms, out_dir / "cdfs.png")
-        md += ["## Plots", "", "![CDFs](cdfs.png)", ""]
+        plot_survival(arms, censor, out_dir / "convergence_km.png")
+        md += ["## Plots", "", "![CDFs](cdfs.png)", "", "![convergence, Kaplan-Meier](convergence_km.png)", ""]
         if sampled:
             for m in METRICS:
                 plot_metric_vs_factors(arms, m, sampled, out_dir / f"factors_{m}.png")

@@ -65,8 +65,17 @@ METRICS: dict[str, str] = {
 }
 """Per-run metrics (error = true depth - desired depth), in report order."""
 
+OPERATION: dict[str, str] = {
+    "switching_share": "share of control steps the SMC spends outside its boundary layer, |s| > phi (the "
+                       "law switches: sliding mode); 0: a linear PD law on s throughout (NaN: not an SMC)",
+    "adaptive_range": "largest max - min of the ASMC's adapted theta_i over the run (0: it never adapts; "
+                      "NaN: not an ASMC)",
+}
+"""What the controller did in operation (per run): names an arm for what it flies, not its class."""
+
 ROW_KEYS = ("run_id", "arm", "sample", "seed", "sensor_seed")
-"""Identity columns of a result row; then the factors, :data:`METRICS`, status, reason, wall_s."""
+"""Identity columns of a result row; then the factors, :data:`METRICS`, :data:`OPERATION`, status,
+reason, wall_s."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -275,6 +284,21 @@ def metrics(record: RunRecord, settings: CampaignSettings) -> dict[str, float]:
     }
 
 
+def operation(record: RunRecord) -> dict[str, float]:
+    """The :data:`OPERATION` values of one run, from the controller's internals by role."""
+    boundary = record.internals_with_role("boundary")
+    adaptive = record.internals_with_role("adaptive")
+    out = dict.fromkeys(OPERATION, math.nan)
+    if boundary:
+        b = next(iter(boundary.values()))
+        b = b[np.isfinite(b)]
+        out["switching_share"] = float(np.mean(np.abs(b) > 1.0)) if b.size else math.nan
+    if adaptive:
+        ranges = [float(np.nanmax(v) - np.nanmin(v)) for v in adaptive.values() if np.isfinite(v).any()]
+        out["adaptive_range"] = max(ranges) if ranges else math.nan
+    return out
+
+
 def classify(record: RunRecord, values: Mapping[str, float], settings: CampaignSettings) -> tuple[Status, str]:
     """Status and a one-line reason, worst first: nan, failsafe, diverged, not converged."""
     t = record.time_s
@@ -318,6 +342,7 @@ def run_one(plan: CampaignPlan, task: RunTask) -> dict[str, Any]:
     row.update(dict.fromkeys(plan.factor_names, math.nan))
     row.update(zip(plan.factor_names, task.values, strict=False))  # a malformed task fails below
     row.update(dict.fromkeys(METRICS, math.nan))
+    row.update(dict.fromkeys(OPERATION, math.nan))
     t0 = time.perf_counter()
     try:
         record, _, _, flown = fly(plan, task)
@@ -325,6 +350,7 @@ def run_one(plan: CampaignPlan, task: RunTask) -> dict[str, Any]:
         with np.errstate(all="ignore"):
             values = metrics(record, plan.settings)
             row.update(values)
+            row.update(operation(record))
             status, reason = classify(record, values, plan.settings)
     except Exception as exc:  # a run never stops the campaign: recorded, with where it raised
         where = traceback.extract_tb(exc.__traceback__)[-1]

@@ -4,17 +4,23 @@
 * :func:`paired`: arm B - arm A on the samples both flew (common random numbers): median
   difference, its bootstrap percentile confidence interval, the Wilcoxon signed-rank p-value.
 * :func:`mcnemar_p`: exact McNemar test on paired failures (discordant pairs, binomial).
-* :func:`spearman` and :func:`sobol_first_order`: which factor drives a metric. The first-order
-  Sobol index S_i = Var(E[Y | X_i]) / Var(Y) is estimated from the given samples by binning X_i
-  into equal-count bins (a given-data estimator, so it works for every sampler, not only for a
-  Saltelli design); it is biased upward by about (bins - 1) / n, which :func:`sobol_first_order`
-  subtracts.
+* :func:`spearman` and :func:`rank_sensitivity`: which factor drives a metric. The first-order
+  index is SALib's RBD-FAST (a given-data estimator, so it works for every sampler, not only for a
+  Saltelli design) with its bootstrap confidence interval, computed on the *ranks* of the metric:
+  one heavy-tailed run (a divergence of 40 m among centimetre errors) carries all the variance of
+  the raw metric and wipes every variance-based index to 0; on ranks it moves one rank
+  (tests/test_campaign.py shows both).
+* :func:`survival`: Kaplan-Meier curve of the convergence time, runs that never converged
+  censored at the last time they could have (scipy.stats.ecdf on CensoredData), with its median
+  and interval; :func:`logrank_p`: two arms' curves compared (scipy.stats.logrank).
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy import stats
@@ -97,17 +103,83 @@ def spearman(x: np.ndarray, y: np.ndarray) -> float:
     return float(stats.spearmanr(x[keep], y[keep]).statistic)
 
 
-def sobol_first_order(x: np.ndarray, y: np.ndarray, bins: int | None = None) -> float:
-    """Given-data first-order Sobol index of ``x`` for ``y`` (0..1, bias-corrected, clipped at 0)."""
+RBD_HARMONICS = 6
+"""M of RBD-FAST (SALib's default is 10; 6 keeps the estimate's bias lower at campaign sizes of
+100-200 runs: tests/test_campaign.py checks the Ishigami function at 256 and 2,048 samples)."""
+RBD_RESAMPLES = 200
+
+
+def rank_sensitivity(x: np.ndarray, y: np.ndarray, seed: int = 0) -> list[tuple[float, float]]:
+    """First-order RBD-FAST index of every column of ``x`` (n, k) for the ranks of ``y`` (n,), with
+    the half-width of its 95 % bootstrap interval (SALib ``rbd_fast.analyze``); rows with a
+    non-finite value are dropped; (nan, nan) when too few rows are left or ``y`` is constant."""
+    from SALib.analyze import rbd_fast
+
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    keep = np.isfinite(x) & np.isfinite(y)
+    keep = np.isfinite(y) & np.isfinite(x).all(axis=1)
     x, y = x[keep], y[keep]
-    n = y.size
-    if n < 8 or np.ptp(y) == 0 or np.ptp(x) == 0:
+    k = x.shape[1]
+    if y.size < 4 * RBD_HARMONICS + 2 or np.ptp(y) == 0:
+        return [(math.nan, math.nan)] * k
+    problem = {"num_vars": k, "names": [f"x{j}" for j in range(k)],
+               "bounds": [[float(c.min()), float(c.max()) if np.ptp(c) else float(c.min()) + 1.0] for c in x.T]}
+    r = rbd_fast.analyze(problem, x, stats.rankdata(y), M=RBD_HARMONICS, num_resamples=RBD_RESAMPLES,
+                         conf_level=0.95, seed=seed)
+    return [(float(s1), float(ci)) if np.ptp(x[:, j]) else (math.nan, math.nan)
+            for j, (s1, ci) in enumerate(zip(r["S1"], r["S1_conf"], strict=True))]
+
+
+@dataclass(frozen=True, slots=True)
+class Survival:
+    """Kaplan-Meier estimate of P(not converged by t)."""
+
+    time_s: np.ndarray
+    """Event times (s)."""
+    surviving: np.ndarray
+    """P(T > t) just after each event time."""
+    median_s: float
+    """First time the curve reaches 0.5 (inf: it never does)."""
+    median_ci_s: tuple[float, float]
+    """The median's 95 % interval from the curve's pointwise log-log interval (inf: unbounded)."""
+    converged: int
+    censored: int
+
+
+def survival(times_s: np.ndarray, censor_s: float) -> Survival:
+    """Kaplan-Meier curve of the convergence times; NaN (never converged) is censored at ``censor_s``,
+    the latest time a run could have converged (duration - hold)."""
+    t = np.asarray(times_s, dtype=float)
+    done = np.isfinite(t)
+    if not t.size:
+        return Survival(np.array([]), np.array([]), math.inf, (math.inf, math.inf), 0, 0)
+    if not done.any():
+        return Survival(np.array([censor_s]), np.array([1.0]), math.inf, (math.inf, math.inf), 0, int(t.size))
+    data = stats.CensoredData(uncensored=t[done], right=np.full(int((~done).sum()), censor_s))
+    res = stats.ecdf(data).sf
+    q = res.quantiles
+    p = res.probabilities
+    with warnings.catch_warnings():  # undefined at S = 0 or 1: those points are left out of the band
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ci = res.confidence_interval(0.95, method="log-log")
+    lo_curve, hi_curve = ci.low.probabilities, ci.high.probabilities
+
+    def first_below(curve: np.ndarray) -> float:
+        hit = np.flatnonzero(curve <= 0.5)
+        return float(q[hit[0]]) if hit.size else math.inf
+
+    return Survival(np.asarray(q, dtype=float), np.asarray(p, dtype=float), first_below(p),
+                    (first_below(lo_curve), first_below(hi_curve)), int(done.sum()), int((~done).sum()))
+
+
+def logrank_p(a_s: np.ndarray, b_s: np.ndarray, censor_s: float) -> float:
+    """Two-sided log-rank p of two arms' convergence times (NaN: censored at ``censor_s``); NaN if
+    neither arm converged anywhere."""
+    a, b = np.asarray(a_s, dtype=float), np.asarray(b_s, dtype=float)
+    if not (np.isfinite(a).any() or np.isfinite(b).any()) or not a.size or not b.size:
         return math.nan
-    k = bins if bins is not None else int(min(50, max(2, round(math.sqrt(n)))))
-    order = np.argsort(x, kind="stable")
-    groups = np.array_split(y[order], k)
-    var = float(np.var(y))
-    between = sum(g.size * (float(np.mean(g)) - float(np.mean(y))) ** 2 for g in groups if g.size) / n
-    return max(0.0, between / var - (k - 1) / n)
+
+    def cd(t: np.ndarray) -> Any:
+        done = np.isfinite(t)
+        return stats.CensoredData(uncensored=t[done], right=np.full(int((~done).sum()), censor_s))
+
+    return float(stats.logrank(cd(a), cd(b)).pvalue)

@@ -24,7 +24,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from campaign.runner import METRICS
+from campaign.runner import METRICS, OPERATION
 from campaign.spec import CampaignSpec
 from depthpilot.config import ConfigError
 
@@ -41,6 +41,7 @@ def schema(factor_names: Sequence[str]) -> pa.Schema:
               pa.field("seed", pa.int64()), pa.field("sensor_seed", pa.int64())]
     fields += [pa.field(name, pa.float64()) for name in factor_names]
     fields += [pa.field(name, pa.float64()) for name in METRICS]
+    fields += [pa.field(name, pa.float64()) for name in OPERATION]
     fields += [pa.field("status", pa.string()), pa.field("reason", pa.string()),
                pa.field("wall_s", pa.float64())]
     return pa.schema(fields)

@@ -150,7 +150,11 @@ def _vehicle_commands(sub: Any) -> None:
     _common(ps)
     ps.add_argument("name")
     ps.add_argument("value")
-    for sp in (pl, pg, ps):
+    pf = psub.add_parser("load", help="set every parameter of FILE: NAME VALUE lines (.parm, MAVProxy), QGC "
+                                      ".params rows, or a --params-file / tune params.json")
+    _common(pf)
+    pf.add_argument("file")
+    for sp in (pl, pg, ps, pf):
         sp.set_defaults(func=c.cmd_param)
     lg = sub.add_parser("log", help="record every frame to FILE.tlog")
     _common(lg)

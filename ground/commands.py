@@ -168,9 +168,15 @@ def cmd_goto(args: argparse.Namespace) -> int:
 def cmd_param(args: argparse.Namespace) -> int:
     from ground.param_client import format_value, param_get, param_list, param_set
 
+    if args.param_cmd == "load":
+        from ground.param_files import load_param_file
+
+        values = load_param_file(Path(args.file))  # a bad file never reaches the vehicle
     vehicle = _vehicle(args)
     try:
-        if args.param_cmd == "list":
+        if args.param_cmd == "load":
+            _param_load(vehicle, values, param_set, format_value)
+        elif args.param_cmd == "list":
             for name, value in param_list(vehicle).items():
                 print(f"{name:16s} {format_value(value)}")
         elif args.param_cmd == "get":
@@ -184,6 +190,27 @@ def cmd_param(args: argparse.Namespace) -> int:
     finally:
         vehicle.close()
     return 0
+
+
+def _param_load(vehicle: Any, values: dict[str, float], param_set: Any, format_value: Any) -> None:
+    """PARAM_SET each value; a value the vehicle refuses now may be taken once another is set (a
+    cross-field rule such as lambda < alpha), so refused ones are sent again while any pass makes
+    progress. GroundError naming every parameter still refused."""
+    pending = dict(values)
+    errors: dict[str, str] = {}
+    while pending:
+        errors = {}
+        for name, value in pending.items():
+            try:
+                print(f"{name} {format_value(param_set(vehicle, name, value))}")
+            except GroundError as exc:
+                errors[name] = str(exc)
+        if len(errors) == len(pending):
+            break
+        pending = {n: values[n] for n in errors}
+    if errors:
+        raise GroundError(f"{len(errors)} of {len(values)} refused: " + "; ".join(errors.values()))
+    print(f"vehicle {vehicle.sysid}: {len(values)} parameters set")
 
 
 def cmd_mission(args: argparse.Namespace) -> int:

@@ -34,7 +34,15 @@ from campaign.runner import (
     tasks_of,
 )
 from campaign.spec import FACTORS, Sampler, sample_unit, spec_from_toml
-from campaign.stats import bootstrap_median_ci, mcnemar_p, paired, sobol_first_order, spearman
+from campaign.stats import (
+    bootstrap_median_ci,
+    logrank_p,
+    mcnemar_p,
+    paired,
+    rank_sensitivity,
+    spearman,
+    survival,
+)
 from campaign.store import PARTS, RUNS, columns
 from depthpilot.config import ConfigError
 from harness.inprocess import RunRecord
@@ -540,14 +548,56 @@ def test_nan_and_not_converged_are_classified() -> None:
 
 # -- statistics against references -------------------------------------------------------------------
 
-def test_first_order_sobol_indices_of_the_ishigami_function() -> None:
+def test_rank_sensitivity_is_salib_rbd_fast_on_ranks_and_survives_a_heavy_tail() -> None:
+    from SALib.analyze import rbd_fast
+    from scipy.stats import rankdata
+
     rng = np.random.default_rng(5)
-    x = rng.uniform(-np.pi, np.pi, (20_000, 3))
+    x = rng.uniform(-np.pi, np.pi, (2048, 3))
     y = np.sin(x[:, 0]) + 7 * np.sin(x[:, 1]) ** 2 + 0.1 * x[:, 2] ** 4 * np.sin(x[:, 0])
-    # Analytic first-order indices (a = 7, b = 0.1): 0.3139, 0.4424, 0.
-    assert sobol_first_order(x[:, 0], y) == pytest.approx(0.3139, abs=0.02)
-    assert sobol_first_order(x[:, 1], y) == pytest.approx(0.4424, abs=0.02)
-    assert sobol_first_order(x[:, 2], y) == pytest.approx(0.0, abs=0.02)
+    got = rank_sensitivity(x, y)
+    # The library's own numbers on the ranks, bit for bit.
+    problem = {"num_vars": 3, "names": ["x0", "x1", "x2"],
+               "bounds": [[float(c.min()), float(c.max())] for c in x.T]}
+    ref = rbd_fast.analyze(problem, x, rankdata(y), M=6, num_resamples=200, conf_level=0.95, seed=0)
+    assert got == [(float(a), float(b)) for a, b in zip(ref["S1"], ref["S1_conf"], strict=True)]
+    # Ishigami's order (analytic first-order indices of y: 0.314, 0.442, 0): x1 > x0 > x2 ~ 0, and
+    # rank-invariant (a monotone transform of y leaves them exactly).
+    assert got[1][0] > got[0][0] > 0.15 and abs(got[2][0]) < got[2][1] + 0.02
+    assert rank_sensitivity(x, np.exp(y / 3.0)) == got
+    # One heavy-tailed run (a divergence among small errors): the variance-based index on the raw
+    # metric collapses to ~0 for every factor; on ranks it barely moves.
+    y_tail = y.copy()
+    y_tail[0] = 1e6
+    raw = rbd_fast.analyze(problem, x, y_tail, M=6, num_resamples=20, seed=0)["S1"]
+    assert max(abs(float(v)) for v in raw) < 0.01
+    assert all(abs(a[0] - b[0]) < 0.01 for a, b in zip(rank_sensitivity(x, y_tail), got, strict=True))
+    # Too few rows or a constant metric: no index.
+    assert all(math.isnan(v[0]) for v in rank_sensitivity(x[:10], y[:10]))
+
+
+def test_kaplan_meier_convergence_times_against_closed_forms() -> None:
+    # No censoring: the curve is the empirical survival function, its median the sample's (the
+    # first time it reaches 1/2).
+    t = np.array([3.0, 1.0, 4.0, 2.0])
+    km = survival(t, 10.0)
+    assert km.time_s.tolist() == [1.0, 2.0, 3.0, 4.0] and km.surviving.tolist() == [0.75, 0.5, 0.25, 0.0]
+    assert km.median_s == 2.0 and (km.converged, km.censored) == (4, 0)
+    # Censoring: 1, 2 converged, two never (censored at 5): S = 3/4 after 1, 1/2 after 2.
+    km = survival(np.array([1.0, np.nan, 2.0, np.nan]), 5.0)
+    assert km.surviving.tolist()[:2] == [0.75, 0.5] and (km.converged, km.censored) == (2, 2)
+    # Exponential times (mean 10 s) censored at 25 s: the median's 95 % interval covers 10 ln 2 in
+    # about 95 % of 300 replications.
+    rng = np.random.default_rng(0)
+    hits = 0
+    for _ in range(300):
+        e = rng.exponential(10.0, 100)
+        lo, hi = survival(np.where(e < 25.0, e, np.nan), 25.0).median_ci_s
+        hits += lo <= 10 * math.log(2) <= hi
+    assert 0.90 <= hits / 300 <= 0.99
+    assert survival(np.full(5, np.nan), 5.0).median_s == math.inf
+    assert logrank_p(e, e, 25.0) == pytest.approx(1.0)
+    assert logrank_p(e, 3 * e, 100.0) < 1e-6
 
 
 def test_paired_statistics_match_scipy_and_the_bootstrap_covers() -> None:

@@ -11,7 +11,7 @@ environment, no extras, and checks, in that environment, that
 * ``depthpilot-sitl`` and ``depthpilot-autopilot`` fly in lockstep with a Zenoh peer, and the ground
   station's flight commands work against them: ``vehicles``, ``param get``, ``mission upload``,
   ``arm``, ``mission start``, ``log``, ``status --once``, then ``analyze --json`` of the log;
-* a command that needs an extra (``campaign``, ``demo``, ``identify``) says so in one line and exits 1
+* a command that needs an extra (``campaign``, ``demo``, ``identify``, ``tune``) says so in one line and exits 1
   (``identify plan`` needs none).
 
 Prints one line per check; exit 1 at the first failure. Its own processes run on free ports, with
@@ -113,7 +113,9 @@ def check(work: Path, say: Callable[[str], None] = print) -> None:
 
     for argv, extra in ((("campaign", str(ROOT / "campaigns" / "robustness.toml"), "--out", str(work / "c")),
                          "campaign"), (("demo", "--out", str(work / "d")), "plots"),
-                        (("identify", str(tlog), "--out", str(work / "v.toml")), "identify")):
+                        (("identify", str(tlog), "--out", str(work / "v.toml")), "identify"),
+                        (("tune", str(ROOT / "campaigns" / "tune-paper" / "smc.toml"), "--out", str(work / "t")),
+                         "tune")):
         proc = _run([str(bin_dir / "depthpilot-ground"), *argv], cwd=work)
         lines = proc.stderr.strip().splitlines()
         if proc.returncode != 1 or len(lines) != 1 or f"depthpilot[{extra}]" not in lines[0]:

@@ -37,7 +37,7 @@ def _run(args: argparse.Namespace, console: Any) -> int:
     from depthpilot.config import ConfigError
     from tune.report import write_report
     from tune.spec import load_tune_spec
-    from tune.study import TrialDone, run_tune
+    from tune.study import TrialDone, check_dir, run_tune
 
     if args.workers is not None and args.workers < 1 and not args.scheduler:
         raise ConfigError("--workers must be >= 1")
@@ -45,6 +45,7 @@ def _run(args: argparse.Namespace, console: Any) -> int:
     out = Path(args.out)
     options = EngineOptions(workers=args.workers, scheduler=args.scheduler)
     budget = args.trials if args.trials is not None else spec.settings.trials
+    check_dir(out, spec, resume=args.resume)  # refused in one line, before the progress bar
     columns = (TextColumn("[bold]tune"), BarColumn(), MofNCompleteColumn(),
                TextColumn("best [green]{task.fields[best]}"), TextColumn("elapsed"), TimeElapsedColumn())
     workers = 1

@@ -109,11 +109,17 @@ def write_report(spec: TuneSpec, out_dir: Path, *, workers: int, plots: bool = T
     wall = sum(float(t.user_attrs.get("wall_s", 0.0)) for t in trials)
     if wall > 0:
         rate = runs_flown / wall
+        cal = [v for k, v in study.user_attrs.items() if k.startswith("calibration_")]
+        cal_rate = float(np.median([c["runs_per_s"] for c in cal])) if cal else math.nan
         md += ["## Throughput", "",
                f"{runs_flown} runs of {c.duration_s:g} s in {wall:.1f} s of trials on {workers} worker(s): "
                f"{rate:.2f} runs/s, **{rate / workers:.2f} runs/s per core**, "
                f"{rate * c.duration_s / workers:.0f}x real time per core (this machine, this study; wall time "
-               "summed over the trials as each invocation measured it).", ""]
+               "summed over the trials as each invocation measured it)."
+               + (" Calibration in the same invocation(s): the start's runs flown one at a time in the driver, "
+                  f"{cal_rate:.2f} runs/s ({cal_rate * c.duration_s:.0f}x real time) on one core: a parallel "
+                  f"efficiency of {100 * rate / workers / cal_rate:.0f} % (the ratio carries across hosts; the "
+                  "absolute rates differ 2-3x between hosts of the same kind)." if cal else ""), ""]
     refused = [t for t in trials if t.user_attrs.get("refused")]
     if refused:
         md += [f"{len(refused)} trial(s) refused before flying (their configuration is invalid; scored as if "
@@ -181,7 +187,7 @@ def write_report(spec: TuneSpec, out_dir: Path, *, workers: int, plots: bool = T
 def _heldout(spec: TuneSpec, held_dir: Path) -> list[str]:
     import pyarrow.parquet as pq
 
-    from campaign.report import arm_tables, pair_rows
+    from campaign.report import arm_tables, censor_time_s, pair_rows
     from campaign.store import columns
 
     rows = _rows(held_dir / "runs.parquet")
@@ -191,7 +197,7 @@ def _heldout(spec: TuneSpec, held_dir: Path) -> list[str]:
     ps = paired_statistic(spec, a, b)
     held = heldout_campaign_from_dir(spec, held_dir)
     arms = arm_tables(columns(pq.read_table(held_dir / "runs.parquet")), held)
-    pairs = pair_rows(arms, held.settings.seed)
+    pairs = pair_rows(arms, held.settings.seed, censor_time_s(held.settings))
     o = spec.objective
     md = ["## Held out", "",
           f"Start and winner flown on {len(a)} samples of the same distribution with other seeds (design and "
@@ -202,16 +208,30 @@ def _heldout(spec: TuneSpec, held_dir: Path) -> list[str]:
           f"{_fmt(ps['diff'])} [{_fmt(ps['ci_lo'])}, {_fmt(ps['ci_hi'])}] |",
           f"| failed runs | {ps['start_failed']} | {ps['tuned_failed']} | |", "",
           "Per-run paired differences (median of tuned - start with a 95 % bootstrap CI, Wilcoxon signed-rank "
-          "p, Holm-adjusted over this table's tests via statsmodels; failures: exact McNemar):", "",
+          "p; convergence time: the Kaplan-Meier medians' difference and the log-rank p, never-converged runs "
+          "censored; failures (any campaign status but ok): exact McNemar; p Holm-adjusted over this table's "
+          "tests via statsmodels):", "",
           "| metric | n | median tuned - start | 95 % CI | p | p (Holm) |", "|---|---|---|---|---|---|"]
     for r in pairs:
         if r["metric"] == "failed":
-            md.append(f"| failed | {r['n']} | only start {r['only_a_failed']}, only tuned "
+            md.append(f"| not ok | {r['n']} | only start {r['only_a_failed']}, only tuned "
                       f"{r['only_b_failed']} | | "
                       f"{_fmt(r['wilcoxon_p'], 3)} | {_fmt(r['p_holm'], 3)} |")
         elif r["n"]:
             md.append(f"| {r['metric']} | {r['n']} | {_fmt(r['median_b_minus_a'])} | [{_fmt(r['ci95_lo'])}, "
                       f"{_fmt(r['ci95_hi'])}] | {_fmt(r['wilcoxon_p'], 3)} | {_fmt(r['p_holm'], 3)} |")
+    from campaign.report import in_operation
+
+    flies = []
+    for label, arm_name, values in (("start", start_name, spec.start()), ("tuned", tuned_name, None)):
+        table = next(t for t in arms if t.name == arm_name)
+        if values is None:
+            values = dict(next(iter(a.params for a in held.arms if a.name == tuned_name)))
+            values = {p.name: values[p.name] for p in spec.params}
+        ap = _arm_plan(spec.trial_spec(values), 0).autopilot
+        op = in_operation(ap, table.values["switching_share"], table.values["adaptive_range"])
+        flies.append(f"{label}: {op}")
+    md += ["", "In operation (held-out medians): " + "; ".join(flies) + "."]
     better = ps["ci_hi"] < 0
     md += ["", "**Verdict**: " + ("the winner beats the start on held-out samples (the objective's difference "
                                   "interval lies below 0)." if better else

@@ -95,7 +95,7 @@ def make_sampler(spec: TuneSpec, number: int) -> Any:
     s = spec.settings
     seed = trial_seed(s.seed, number)
     if s.sampler is SamplerKind.CMAES:
-        return optuna.samplers.CmaEsSampler(x0=spec.start(), seed=seed, n_startup_trials=1)
+        return optuna.samplers.CmaEsSampler(seed=seed, n_startup_trials=1)  # the start is trial 0
     # Constraints reach TPE through Trial.set_constraint (_tell); CMA-ES sees them in the value only.
     return optuna.samplers.TPESampler(seed=seed, n_startup_trials=s.startup_trials, multivariate=True,
                                       constant_liar=False)
@@ -169,8 +169,9 @@ def _tell(study: Any, trial: Any, spec: TuneSpec, rows: list[dict[str, Any]], sc
     attrs["wall_s"] = wall_s
     for k, v in attrs.items():
         trial.set_user_attr(k, v)
-    for i, v in enumerate(attrs["constraint_values"]):
-        trial.set_constraint(f"c{i}", float(v))
+    if spec.settings.sampler is SamplerKind.TPE:  # CMA-ES ignores them (the value carries the penalty)
+        for i, v in enumerate(attrs["constraint_values"]):
+            trial.set_constraint(f"c{i}", float(v))
     study.tell(trial, value)
 
 
@@ -198,7 +199,8 @@ def run_tune(spec: TuneSpec, out_dir: Path, options: EngineOptions, *, trials: i
     if budget < 1:
         raise ConfigError("--trials must be >= 1")
     check_dir(out_dir, spec, resume=resume)
-    make_plan(spec.trial_spec(spec.start()))  # the start must fly (refused here, before anything is written)
+    start_plan = make_plan(spec.trial_spec(spec.start()))  # the start must fly (refused before writing)
+    calibration = _calibrate(start_plan, spec)
     flown_trials = flown_runs = 0
     t0 = time.perf_counter()
     with dask_client(options) as client:
@@ -208,6 +210,7 @@ def run_tune(spec: TuneSpec, out_dir: Path, options: EngineOptions, *, trials: i
             (out_dir / SPEC_NAME).write_text(spec.text)
         study = optuna.create_study(storage=storage_url(out_dir), study_name=STUDY_NAME, direction="minimize",
                                     load_if_exists=True)
+        study.set_user_attr(f"calibration_{len(study.user_attrs)}", calibration)
         if not study.trials:
             study.set_user_attr("arm", spec.name)
             study.enqueue_trial(spec.start(), user_attrs={"role": "start"})
@@ -254,6 +257,21 @@ def run_tune(spec: TuneSpec, out_dir: Path, options: EngineOptions, *, trials: i
                 on_heldout(f"held-out: {held.settings.runs} samples x 2 arms (start, trial {best.number})")
             run_campaign(held, held_dir, options, resume=held_dir.exists(), client=client)
     return TuneRun(flown_trials, flown_runs, wall_s, workers, best.number if best else None, held_dir)
+
+
+def _calibrate(plan: Any, spec: TuneSpec, runs: int = 2) -> dict[str, float]:
+    """The in-process speed of this machine, now: ``runs`` runs of the start flown one at a time in
+    the driver (runs/s on one core), the yardstick of the study's runs/s per core (timings differ
+    2-3x between hosts of the same kind; their ratio, the parallel efficiency, carries over)."""
+    from campaign.runner import run_one
+
+    tasks = tasks_of(spec.trial_spec(spec.start()))[:runs]
+    t0 = time.perf_counter()
+    for task in tasks:
+        run_one(plan, task)
+    wall = time.perf_counter() - t0
+    return {"runs": float(len(tasks)), "wall_s": wall,
+            "runs_per_s": len(tasks) / wall if wall > 0 else math.nan}
 
 
 # -- the held-out campaign, as a SPEC a user can fly again -------------------------------------------
