@@ -14,7 +14,7 @@ from depthpilot.extras import require
 
 
 def _campaign(args: argparse.Namespace) -> int:
-    require("dask", "distributed", "pyarrow", "scipy", "statsmodels")
+    require("dask", "distributed", "pyarrow", "scipy", "statsmodels", "SALib")
     if args.spec != "replay" and not (args.no_report or args.no_plots):
         require("matplotlib")
     from rich.console import Console

@@ -339,12 +339,17 @@ def in_operation(autopilot: Any, switching: np.ndarray, adaptive: np.ndarray) ->
     kind = autopilot.controller.value
     sw = float(np.nanmedian(switching)) if np.isfinite(switching).any() else math.nan
     ad = float(np.nanmedian(adaptive)) if np.isfinite(adaptive).any() else math.nan
-    if kind == "smc":
-        law = ("PD on s (inside its boundary layer throughout)" if sw < 0.005 else
+    if (kind == "smc" and math.isnan(sw)) or (kind == "asmc" and math.isnan(ad)):
+        law = f"{kind} (its operation is not in these rows)"
+    elif kind == "smc":
+        law = ("PD on s (inside its boundary layer throughout)" if sw == 0 else
+               f"PD on s (outside its boundary layer {100 * sw:.1f} % of steps, median)" if sw < 0.05 else
                f"sliding mode (outside its boundary layer {100 * sw:.0f} % of steps, median)")
     elif kind == "asmc":
-        law = (f"adaptive SMC (theta range {ad:.3g}, median)" if ad >= 1e-3 else
-               "fixed-gain law on s (the ASMC does not adapt: theta range < 0.001)")
+        k1 = autopilot.asmc.eta + autopilot.asmc.mu_1  # k1(0), eq. (14): the gain theta adapts
+        rel = ad / k1 if k1 > 0 else math.inf
+        law = (f"adaptive SMC (theta moves {100 * rel:.0f} % of k1(0), median)" if rel >= 0.01 else
+               f"fixed-gain law on s (the ASMC does not adapt: theta moves {100 * rel:.2g} % of k1(0))")
     else:
         law = {"sta": "super-twisting SMC", "pid": "PID cascade", "ardusub": "ArduSub's P-PI-PID cascade"}.get(
             kind, kind)

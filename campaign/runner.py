@@ -68,8 +68,8 @@ METRICS: dict[str, str] = {
 OPERATION: dict[str, str] = {
     "switching_share": "share of control steps the SMC spends outside its boundary layer, |s| > phi (the "
                        "law switches: sliding mode); 0: a linear PD law on s throughout (NaN: not an SMC)",
-    "adaptive_range": "largest max - min of the ASMC's adapted theta_i over the run (0: it never adapts; "
-                      "NaN: not an ASMC)",
+    "adaptive_range": "largest max - min of the ASMC's adapted theta_i over the run (N/(m/s); against "
+                      "k1(0) = eta + mu_1 it says whether the law adapts at all; NaN: not an ASMC)",
 }
 """What the controller did in operation (per run): names an arm for what it flies, not its class."""
 

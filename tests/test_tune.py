@@ -294,3 +294,23 @@ def test_the_spec_validation_reads_the_arm_like_a_campaign() -> None:
     cs = spec.trial_spec({"SMC_K": 40.0, "SMC_LAMBDA": 1.0})
     assert dict(cs.arms[0].params) == {"SMC_PHI": 1.0, "SMC_K": 40.0, "SMC_LAMBDA": 1.0}
     assert dataclasses.replace(spec.campaign, arms=()).settings.runs == 3
+
+
+def test_the_shipped_studies_load_and_their_ranking_campaigns_fly_unseen_samples() -> None:
+    from campaign.spec import load_spec
+
+    root = Path(__file__).resolve().parent.parent / "campaigns"
+    for family in ("tune-bluerov2", "tune-paper"):
+        files = [p for p in sorted((root / family).glob("*.toml")) if p.name != "ranking.toml"]
+        specs = [tune_spec_from_toml(p.read_text(), p.parent, str(p)) for p in files]
+        assert len(specs) >= 6
+        seen: set[int] = set()
+        for s in specs:
+            held = s.heldout_spec(s.start(), s.start())
+            seen |= s.training_seeds() | {x for i in range(held.settings.runs)
+                                          for x in (held.run_seed(i), held.sensor_seed(i))}
+        ranking = root / family / "ranking.toml"
+        if ranking.is_file():
+            r = load_spec(ranking)
+            mine = {x for i in range(r.settings.runs) for x in (r.run_seed(i), r.sensor_seed(i))}
+            assert not mine & seen

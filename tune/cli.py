@@ -15,7 +15,7 @@ from depthpilot.extras import require
 
 
 def _tune(args: argparse.Namespace) -> int:
-    require("optuna", "dask", "distributed", "pyarrow", "scipy", "statsmodels")
+    require("optuna", "cmaes", "dask", "distributed", "pyarrow", "scipy", "statsmodels", "SALib")
     if not args.no_plots:
         require("matplotlib")
     from rich.console import Console

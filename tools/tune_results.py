@@ -1,0 +1,78 @@
+"""Collect equal-budget tuning studies into the repository and print their summary table.
+
+    python -m tools.tune_results --studies STUDIES_DIR --family tune-bluerov2 [--copy]
+
+For each SPEC ``campaigns/FAMILY/NAME.toml`` with a study in ``STUDIES_DIR/NAME`` (what
+``depthpilot-ground tune campaigns/FAMILY/NAME.toml --out STUDIES_DIR/NAME`` wrote): the budget,
+the wall time, the throughput, the held-out objective of the start and of the winner with the
+paired bootstrap interval, and the verdict, as one markdown row (docs/tuning.md quotes them).
+``--copy`` also copies the winner's files (params.json, params.parm, report.md, its plots) into
+``campaigns/FAMILY/results/NAME/``, where the ranking campaign (``ranking.toml``) reads them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import re
+import shutil
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def main() -> int:
+    import optuna
+    import pyarrow.parquet as pq
+
+    from tune.report import paired_statistic
+    from tune.spec import load_tune_spec
+    from tune.study import STUDY_NAME, best_trial, storage_url
+
+    optuna.logging.set_verbosity(logging.WARNING)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--studies", type=Path, required=True)
+    ap.add_argument("--family", required=True)
+    ap.add_argument("--copy", action="store_true")
+    args = ap.parse_args()
+    family = ROOT / "campaigns" / args.family
+    print("| study | trials x runs | wall (s) | runs/s per core | held-out objective: start -> tuned | "
+          "tuned - start [95 % CI] | failed start / tuned |")
+    print("|---|---|---|---|---|---|---|")
+    for spec_path in sorted(family.glob("*.toml")):
+        name = spec_path.stem
+        out = args.studies / name
+        if not (out / "heldout" / "runs.parquet").is_file():
+            continue  # no study, or not finished
+        spec = load_tune_spec(spec_path)
+        study = optuna.load_study(study_name=STUDY_NAME, storage=storage_url(out))
+        done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+        wall = sum(float(t.user_attrs.get("wall_s", 0.0)) for t in done)
+        runs = sum(int(t.user_attrs.get("runs", 0)) for t in done)
+        best = best_trial(study)
+        rows = pq.read_table(out / "heldout" / "runs.parquet").to_pylist()
+        a = sorted((r for r in rows if r["arm"] == f"{spec.name}-start"), key=lambda r: r["sample"])
+        b = sorted((r for r in rows if r["arm"] == spec.name), key=lambda r: r["sample"])
+        ps = paired_statistic(spec, a, b)
+        workers = 2
+        report = (out / "report.md").read_text() if (out / "report.md").is_file() else ""
+        m = re.search(r"on (\d+) worker", report)
+        if m:
+            workers = int(m.group(1))
+        trial = best.number if best else "-"
+        print(f"| {name} (trial {trial}) | {len(done)} x {spec.campaign.settings.runs} | {wall:.0f} | "
+              f"{runs / wall / workers:.2f} | {100 * ps['start']:.2f} -> {100 * ps['tuned']:.2f} cm | "
+              f"{100 * ps['diff']:.2f} [{100 * ps['ci_lo']:.2f}, {100 * ps['ci_hi']:.2f}] cm | "
+              f"{ps['start_failed']} / {ps['tuned_failed']} |")
+        if args.copy:
+            dest = family / "results" / name
+            dest.mkdir(parents=True, exist_ok=True)
+            files = ("params.json", "params.parm", "report.md", "history.png", "slices.png", "importances.png")
+            for f in files:
+                if (out / f).is_file():
+                    shutil.copy2(out / f, dest / f)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
