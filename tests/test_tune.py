@@ -217,8 +217,11 @@ def test_the_winner_files_fly_the_winner_and_the_report_holds_the_heldout_compar
     for section in ("## Throughput", "## Winner", "## Held out", "## Parameter importances", "## Best trials",
                     "history.png", "runs/s per core"):
         assert section in report
-    for png in ("history.png", "slices.png", "importances.png"):
+    for png in ("history.png", "slices.png", "importances.png", "heldout/cdfs.png",
+                "heldout/convergence_km.png"):
         assert (out / png).stat().st_size > 5000
+    held_report = (out / "heldout" / "report.md").read_text()
+    assert "## Convergence" in held_report and "in operation" in held_report
     best = min((t for t in _trials(out)), key=lambda t: (t[2], t[0]))
     doc = json.loads((out / "params.json").read_text())
     # params.json is the --params-file format: loaded over the preset it gives the config flown.

@@ -34,6 +34,7 @@ def main() -> int:
     ap.add_argument("--studies", type=Path, required=True)
     ap.add_argument("--family", required=True)
     ap.add_argument("--copy", action="store_true")
+    ap.add_argument("--ranking", type=Path, help="also the table of a ranking campaign's output directory")
     args = ap.parse_args()
     family = ROOT / "campaigns" / args.family
     print("| study | trials x runs | wall (s) | runs/s per core | held-out objective: start -> tuned | "
@@ -71,7 +72,55 @@ def main() -> int:
             for f in files:
                 if (out / f).is_file():
                     shutil.copy2(out / f, dest / f)
+    if args.ranking is not None:
+        ranking(args.ranking)
     return 0
+
+
+def ranking(out: Path) -> None:
+    """Per arm of a ranking campaign: CVaR90 of the RMSE (failed runs at 5 m) with a 95 % bootstrap
+    interval, median RMSE, failures, p90 chattering, what it flies; then each start (arms 0, 2, 4...
+    of the SPEC) against its winner (the arm after it)."""
+    import csv
+    import math
+
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    from campaign.report import arm_tables, in_operation
+    from campaign.runner import make_plan
+    from campaign.spec import load_spec
+    from campaign.store import columns
+    from tune.spec import Statistic, StatisticKind
+
+    spec = load_spec(out / "spec.toml")
+    plan = make_plan(spec)
+    arms = arm_tables(columns(pq.read_table(out / "runs.parquet")), spec)
+    cvar = Statistic(StatisticKind.CVAR, 0.9).of
+    rng = np.random.default_rng(0)
+    print("\n| arm | in operation | CVaR90 RMSE (cm) [95 % CI] | RMSE p50 (cm) | failed (diverged, failsafe) | "
+          "chattering p90 (N/s) |")
+    print("|---|---|---|---|---|---|")
+    for a, ap in zip(arms, plan.arms, strict=True):
+        hard = np.isin(a.status, ["error", "nan", "failsafe", "diverged"])
+        loss = np.where(hard | ~np.isfinite(a.values["rmse_m"]), 5.0, a.values["rmse_m"])
+        idx = rng.integers(0, loss.size, (2000, loss.size))
+        lo, hi = np.quantile([cvar(loss[i]) for i in idx], [0.025, 0.975])
+        chat = a.values["chattering_n_s"][a.flew]
+        op = in_operation(ap.autopilot, a.values["switching_share"], a.values["adaptive_range"])
+        print(f"| {a.name} | {op} | {100 * cvar(loss):.2f} [{100 * lo:.2f}, {100 * hi:.2f}] | "
+              f"{100 * float(np.nanmedian(a.values['rmse_m'][a.flew])):.2f} | {int(hard.sum())} | "
+              f"{float(np.nanquantile(chat, 0.9)) if chat.size else math.nan:.2f} |")
+    with (out / "pairs.csv").open() as fh:
+        pairs = [r for r in csv.DictReader(fh) if r["metric"] == "rmse_m"]
+    print("\n| A | B | median RMSE B - A (cm) [95 % CI] | p (Holm, all the report's tests) |")
+    print("|---|---|---|---|")
+    order = [a.name for a in spec.arms]
+    for r in pairs:  # each study's start (an even position in the SPEC) against its winner (the next arm)
+        i = order.index(r["a"])
+        if i % 2 == 0 and i + 1 < len(order) and order[i + 1] == r["b"]:
+            med, lo, hi = (100 * float(r[k]) for k in ("median_b_minus_a", "ci95_lo", "ci95_hi"))
+            print(f"| {r['a']} | {r['b']} | {med:.2f} [{lo:.2f}, {hi:.2f}] | {float(r['p_holm']):.2g} |")
 
 
 if __name__ == "__main__":

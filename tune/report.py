@@ -150,6 +150,14 @@ def write_report(spec: TuneSpec, out_dir: Path, *, workers: int, plots: bool = T
            "params.parm` (or MAVProxy's `param load`).", ""]
     held_dir = out_dir / HELDOUT
     if (held_dir / "runs.parquet").is_file():
+        import pyarrow.parquet as pq
+
+        from campaign.report import write_report as write_campaign_report
+        from campaign.store import columns
+
+        say("held-out campaign report")
+        write_campaign_report(heldout_campaign_from_dir(spec, held_dir),
+                              columns(pq.read_table(held_dir / "runs.parquet")), held_dir, plots=plots)
         md += _heldout(spec, held_dir)
     say("importances")
     imp = _importances(study)
