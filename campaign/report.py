@@ -457,7 +457,8 @@ def write_report(spec: CampaignSpec, cols: Mapping[str, np.ndarray], out_dir: Pa
     md += ["", "## Pairwise comparisons (paired samples)", "",
            "B - A: median difference with a 95 % bootstrap interval (2,000 resamples) and the Wilcoxon "
            "signed-rank p-value; for convergence time, the difference of the Kaplan-Meier medians and the "
-           "log-rank p over every sample both flew; for failures, the samples only A / only B failed and the "
+           "log-rank p (unpaired: it compares the two curves) over every sample both flew; for failures, the "
+           "samples only A / only B failed and the "
            "exact McNemar p. "
            "p (Holm): adjusted for every test of this table (Holm-Bonferroni, statsmodels), the one to read "
            "when many pairs are compared. All pairs: `pairs.csv`.", "",

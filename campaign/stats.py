@@ -107,6 +107,10 @@ RBD_HARMONICS = 6
 """M of RBD-FAST (SALib's default is 10; 6 keeps the estimate's bias lower at campaign sizes of
 100-200 runs: tests/test_campaign.py checks the Ishigami function at 256 and 2,048 samples)."""
 RBD_RESAMPLES = 200
+RBD_MIN_ROWS = 10 * RBD_HARMONICS
+"""Fewer rows give no index: SALib's bootstrap resamples half the rows, and with fewer than ~10 M
+its periodogram has too few points (at 26 rows every resample gives S1 = 1, a zero-width interval;
+at 32 the half-widths reach 0.8-1)."""
 
 
 def rank_sensitivity(x: np.ndarray, y: np.ndarray, seed: int = 0) -> list[tuple[float, float]]:
@@ -119,7 +123,7 @@ def rank_sensitivity(x: np.ndarray, y: np.ndarray, seed: int = 0) -> list[tuple[
     keep = np.isfinite(y) & np.isfinite(x).all(axis=1)
     x, y = x[keep], y[keep]
     k = x.shape[1]
-    if y.size < 4 * RBD_HARMONICS + 2 or np.ptp(y) == 0:
+    if y.size < RBD_MIN_ROWS or np.ptp(y) == 0:
         return [(math.nan, math.nan)] * k
     problem = {"num_vars": k, "names": [f"x{j}" for j in range(k)],
                "bounds": [[float(c.min()), float(c.max()) if np.ptp(c) else float(c.min()) + 1.0] for c in x.T]}

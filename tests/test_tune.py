@@ -123,6 +123,7 @@ def test_statistics_against_closed_forms() -> None:
     x = np.arange(1.0, 11.0)
     assert Statistic(StatisticKind.CVAR, 0.9).of(x) == 10.0          # the worst 10 %: one run
     assert Statistic(StatisticKind.CVAR, 0.75).of(x) == 9.0          # ceil(2.5) = 3 runs: 8, 9, 10
+    assert Statistic(StatisticKind.CVAR, 0.9).of(np.arange(24.0)) == 22.0   # 24 runs: the worst 3 (12.5 %)
     assert Statistic(StatisticKind.QUANTILE, 0.9).of(x) == pytest.approx(9.1)
     assert Statistic(StatisticKind.MEAN).of(x) == 5.5
     assert Statistic(StatisticKind.MEDIAN).of(x) == 5.5
@@ -208,6 +209,28 @@ def test_a_study_is_deterministic_on_two_workers_and_across_ctrl_c_and_resume(
     # ... and --resume flies it again with its parameters, then asks what an uninterrupted study asked.
     run_tune(spec, cut, EngineOptions(workers=1), resume=True, heldout=False)
     assert _trials(cut) == reference
+    # Ctrl-C inside Optuna's ask of trial 3, one parameter stored and not the other: --resume suggests
+    # the missing one as the uninterrupted study did.
+    cut2 = tmp_path / "cut-in-ask"
+    real_suggest = study_mod.suggest_all
+    asked = {"n": 0}
+
+    def cut_in_ask(trial: Any, dists: Any) -> Any:
+        asked["n"] += 1
+        if asked["n"] == 4:
+            name, d = next(iter(dists.items()))
+            trial.suggest_float(name, d.low, d.high, log=d.log)
+            raise KeyboardInterrupt
+        return real_suggest(trial, dists)
+
+    monkeypatch.setattr(study_mod, "suggest_all", cut_in_ask)
+    with pytest.raises(KeyboardInterrupt):
+        run_tune(spec, cut2, EngineOptions(workers=1), heldout=False)
+    monkeypatch.setattr(study_mod, "suggest_all", real_suggest)
+    partial = optuna.load_study(study_name=study_mod.STUDY_NAME, storage=study_mod.storage_url(cut2)).trials[3]
+    assert partial.state == optuna.trial.TrialState.RUNNING and len(partial.params) == 1
+    run_tune(spec, cut2, EngineOptions(workers=1), resume=True, heldout=False)
+    assert _trials(cut2) == reference
 
 
 def test_the_winner_files_fly_the_winner_and_the_report_holds_the_heldout_comparison(

@@ -59,6 +59,13 @@ def paired_statistic(spec: TuneSpec, start_rows: Sequence[Mapping[str, Any]],
                      tuned_rows: Sequence[Mapping[str, Any]], seed: int = 0) -> dict[str, float]:
     """The objective's statistic on the held-out samples for start and winner, and the difference's
     95 % paired percentile-bootstrap interval (samples resampled together, :data:`BOOTSTRAP` times)."""
+    by_a = {r["sample"]: r for r in start_rows}
+    by_b = {r["sample"]: r for r in tuned_rows}
+    both = sorted(set(by_a) & set(by_b))  # pairs only (a held-out campaign cut short has fewer)
+    start_rows, tuned_rows = [by_a[i] for i in both], [by_b[i] for i in both]
+    if not both:
+        return dict.fromkeys(("start", "tuned", "diff", "ci_lo", "ci_hi"), math.nan) | {
+            "start_failed": 0, "tuned_failed": 0, "n": 0}
     a = losses(start_rows, spec.objective)
     b = losses(tuned_rows, spec.objective)
     stat = spec.objective.statistic.of
@@ -68,8 +75,9 @@ def paired_statistic(spec: TuneSpec, start_rows: Sequence[Mapping[str, Any]],
     lo, hi = np.quantile(diffs, [0.025, 0.975])
     return {"start": stat(a), "tuned": stat(b), "diff": stat(b) - stat(a), "ci_lo": float(lo),
             "ci_hi": float(hi),
-            "start_failed": int(np.sum(a == spec.objective.failure_penalty)),
-            "tuned_failed": int(np.sum(b == spec.objective.failure_penalty))}
+            "start_failed": sum(r["status"] in spec.objective.failed_statuses for r in start_rows),
+            "tuned_failed": sum(r["status"] in spec.objective.failed_statuses for r in tuned_rows),
+            "n": len(both)}
 
 
 def _rows(path: Path) -> list[dict[str, Any]]:
@@ -208,17 +216,17 @@ def _heldout(spec: TuneSpec, held_dir: Path) -> list[str]:
     pairs = pair_rows(arms, held.settings.seed, censor_time_s(held.settings))
     o = spec.objective
     md = ["## Held out", "",
-          f"Start and winner flown on {len(a)} samples of the same distribution with other seeds (design and "
-          f"run seed {held.settings.seed}; no seed of the training samples), paired (`{HELDOUT}/report.md` "
+          f"Start and winner flown on {ps['n']} paired samples of the same distribution with other seeds "
+          f"(design and run seed {held.settings.seed}; no seed of the training samples; `{HELDOUT}/report.md` "
           "has the whole campaign report).", "",
           "| | start | tuned | tuned - start (95 % paired bootstrap CI) |", "|---|---|---|---|",
           f"| {o.statistic.label()} `{o.metric}` (objective) | {_fmt(ps['start'])} | {_fmt(ps['tuned'])} | "
           f"{_fmt(ps['diff'])} [{_fmt(ps['ci_lo'])}, {_fmt(ps['ci_hi'])}] |",
           f"| failed runs | {ps['start_failed']} | {ps['tuned_failed']} | |", "",
           "Per-run paired differences (median of tuned - start with a 95 % bootstrap CI, Wilcoxon signed-rank "
-          "p; convergence time: the Kaplan-Meier medians' difference and the log-rank p, never-converged runs "
-          "censored; failures (any campaign status but ok): exact McNemar; p Holm-adjusted over this table's "
-          "tests via statsmodels):", "",
+          "p; convergence time: the Kaplan-Meier medians' difference and the log-rank p (unpaired), "
+          "never-converged runs censored; failures (any campaign status but ok): exact McNemar; p "
+          "Holm-adjusted over this table's tests via statsmodels):", "",
           "| metric | n | median tuned - start | 95 % CI | p | p (Holm) |", "|---|---|---|---|---|---|"]
     for r in pairs:
         if r["metric"] == "failed":

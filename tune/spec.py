@@ -59,8 +59,10 @@ class StatisticKind(enum.Enum):
     QUANTILE = "quantile"
     """The ``level`` quantile (linear interpolation, numpy's default)."""
     CVAR = "cvar"
-    """Conditional value at risk: the mean of the worst ``1 - level`` share of the runs (at least one
-    run): a tail measure that, unlike a quantile, sees how bad the tail is."""
+    """Conditional value at risk over whole runs: the mean of the worst ceil((1 - level) n) runs, i.e.
+    the CVaR at the level whose tail is a whole number of runs, at least the stated share (24 runs at
+    level 0.9: the worst 3, 12.5 %); a tail measure that, unlike a quantile, sees how bad the tail is.
+    (Rockafellar-Uryasev's fractional form would weight the third run 0.4 instead of 1.)"""
 
 
 FAILED_DEFAULT = (Status.ERROR.value, Status.NAN.value, Status.FAILSAFE.value, Status.DIVERGED.value)
@@ -286,11 +288,12 @@ def _store_of(campaign: CampaignSpec, arm: ArmSpec) -> ParamStore:
     return ParamStore(plan.autopilot, TelemetryRates())
 
 
-def _params(raw: Any, campaign: CampaignSpec, arm: ArmSpec) -> tuple[TunedParam, ...]:
+def _params(raw: Any, campaign: CampaignSpec, arm: ArmSpec, fixed: set[str]) -> tuple[TunedParam, ...]:
+    """The searched parameters, their start the arm's value (``fixed``: the names set inline in
+    [tune.arm] params; one from its params_file may be tuned, from the file's value)."""
     w = "tune.params"
     if not isinstance(raw, Mapping) or not raw:
         raise ConfigError(f"{w}: at least one parameter to tune: NAME = {{ lo = ..., hi = ... }}")
-    fixed = {k for k, _ in arm.params}
     base = _store_of(campaign, arm)
     out = []
     for name, table in raw.items():
@@ -321,16 +324,21 @@ def _params(raw: Any, campaign: CampaignSpec, arm: ArmSpec) -> tuple[TunedParam,
         if integer and (lo != int(lo) or hi != int(hi)):
             raise ConfigError(f"{wp}: an integer parameter needs whole lo and hi")
         out.append(TunedParam(name, lo, hi, scale == "log", integer, base.get(name)))
-    # Each range end, the others at their start, as PARAM_SET would take it (cross-field rules too).
-    for p in out:
+    return tuple(out)
+
+
+def _check_ends(params: tuple[TunedParam, ...], campaign: CampaignSpec, arm: ArmSpec) -> None:
+    """Each range end, the others at their start, as PARAM_SET would take it (cross-field rules too)."""
+    base = _store_of(campaign, arm).config
+    start = {p.name: p.start for p in params}
+    for p in params:
         for end in (p.lo, p.hi):
-            store = ParamStore(base.config, TelemetryRates())
+            store = ParamStore(base, TelemetryRates())
             try:
-                store.set_many({p.name: end})
+                store.set_many({**start, p.name: end})
             except ParamError as exc:
                 raise ConfigError(f"tune.params.{p.name}: {end:g} is refused with the other parameters at "
                                   f"their start: {exc}") from None
-    return tuple(out)
 
 
 def _start(raw: Any, params: tuple[TunedParam, ...]) -> tuple[TunedParam, ...]:
@@ -378,7 +386,10 @@ def tune_spec_from_toml(text: str, base_dir: Path, where: str = "<spec>") -> Tun
         startup_trials=_int(tune.get("startup_trials", 10), "tune.startup_trials", 0, 100_000),
         heldout_runs=_int(tune.get("heldout_runs", 0), "tune.heldout_runs", 0, 10_000_000),
         heldout_seed=_int(tune.get("heldout_seed", 0), "tune.heldout_seed", 0, 2**32 - 1))
-    params = _start(tune.get("start"), _params(tune.get("params"), campaign, arm))
+    inline = arm_table.get("params", {})
+    fixed = set(inline) if isinstance(inline, Mapping) else set()
+    params = _start(tune.get("start"), _params(tune.get("params"), campaign, arm, fixed))
+    _check_ends(params, campaign, arm)
     objective = _objective(tune.get("objective", {}), campaign)
     constraints = _constraints(tune.get("constraint"))
     start_arm = with_params(arm, {p.name: p.start for p in params}, TUNE_ARM)

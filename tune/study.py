@@ -108,6 +108,16 @@ def distributions(spec: TuneSpec) -> dict[str, Any]:
                      else d.FloatDistribution(p.lo, p.hi, log=p.log)) for p in spec.params}
 
 
+def suggest_all(trial: Any, dists: Mapping[str, Any]) -> Any:
+    """``trial`` with every searched parameter suggested (Optuna's public suggest API)."""
+    for name, d in dists.items():
+        if d.__class__.__name__ == "IntDistribution":
+            trial.suggest_int(name, d.low, d.high, log=d.log)
+        else:
+            trial.suggest_float(name, d.low, d.high, log=d.log)
+    return trial
+
+
 def check_dir(out_dir: Path, spec: TuneSpec, *, resume: bool) -> None:
     """Refuse (ConfigError) a directory that is not this study's when resuming, or not empty when not."""
     spec_file = out_dir / SPEC_NAME
@@ -239,10 +249,13 @@ def run_tune(spec: TuneSpec, out_dir: Path, options: EngineOptions, *, trials: i
                                    budget, wall))
 
         for t in study.get_trials(deepcopy=False, states=(state.RUNNING,)):  # cut by Ctrl-C: fly it again
-            fly(optuna.trial.Trial(study, t._trial_id))
+            # Its sampler, then every parameter suggested: those stored come back, those Ctrl-C cut
+            # before they were stored are sampled as the uninterrupted study would have.
+            study.sampler = make_sampler(spec, t.number)
+            fly(suggest_all(optuna.trial.Trial(study, t._trial_id), dists))
         while complete() < budget:
             study.sampler = make_sampler(spec, len(study.trials))
-            fly(study.ask(dists))
+            fly(suggest_all(study.ask(), dists))
         wall_s = time.perf_counter() - t0
         best = best_trial(study)
         held_dir = None
