@@ -114,8 +114,8 @@ def check(work: Path, say: Callable[[str], None] = print) -> None:
     for argv, extra in ((("campaign", str(ROOT / "campaigns" / "robustness.toml"), "--out", str(work / "c")),
                          "campaign"), (("demo", "--out", str(work / "d")), "plots"),
                         (("identify", str(tlog), "--out", str(work / "v.toml")), "identify"),
-                        (("tune", str(ROOT / "campaigns" / "tune-paper" / "smc.toml"), "--out", str(work / "t")),
-                         "tune")):
+                        (("tune", str(ROOT / "campaigns" / "tune-paper" / "smc.toml"), "--out",
+                          str(work / "t")), "tune")):
         proc = _run([str(bin_dir / "depthpilot-ground"), *argv], cwd=work)
         lines = proc.stderr.strip().splitlines()
         if proc.returncode != 1 or len(lines) != 1 or f"depthpilot[{extra}]" not in lines[0]:

@@ -38,8 +38,9 @@ def main() -> int:
     args = ap.parse_args()
     family = ROOT / "campaigns" / args.family
     print("| study | trials x runs | wall (s) | runs/s per core | held-out objective: start -> tuned | "
-          "tuned - start [95 % CI] | failed start / tuned |")
-    print("|---|---|---|---|---|---|---|")
+          "tuned - start [95 % CI] | constraint: start -> tuned | value (with penalty) tuned - start [95 % CI] "
+          "| failed start / tuned |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for spec_path in sorted(family.glob("*.toml")):
         name = spec_path.stem
         out = args.studies / name
@@ -64,6 +65,9 @@ def main() -> int:
         print(f"| {name} (trial {trial}) | {len(done)} x {spec.campaign.settings.runs} | {wall:.0f} | "
               f"{runs / wall / workers:.2f} | {100 * ps['start']:.2f} -> {100 * ps['tuned']:.2f} cm | "
               f"{100 * ps['diff']:.2f} [{100 * ps['ci_lo']:.2f}, {100 * ps['ci_hi']:.2f}] cm | "
+              + ", ".join(f"{x:.3g} -> {y:.3g}"
+                          for x, y in zip(ps["constraints_start"], ps["constraints_tuned"], strict=True))
+              + f" | {ps['value_diff']:.3g} [{ps['value_ci_lo']:.3g}, {ps['value_ci_hi']:.3g}] | "
               f"{ps['start_failed']} / {ps['tuned_failed']} |")
         if args.copy:
             dest = family / "results" / name

@@ -15,7 +15,7 @@ from autopilot.telemetry import TelemetryRates
 from campaign.runner import _arm_plan
 from depthpilot.files import write_json_atomic
 from harness.presets import load_preset
-from tune.objective import losses
+from tune.objective import score_rows
 from tune.spec import SPECS, TuneSpec
 from tune.study import HELDOUT, TRIALS, _quiet_optuna, best_trial, heldout_campaign, storage_url
 
@@ -56,28 +56,39 @@ def _fmt(x: float, digits: int = 4) -> str:
 
 
 def paired_statistic(spec: TuneSpec, start_rows: Sequence[Mapping[str, Any]],
-                     tuned_rows: Sequence[Mapping[str, Any]], seed: int = 0) -> dict[str, float]:
-    """The objective's statistic on the held-out samples for start and winner, and the difference's
-    95 % paired percentile-bootstrap interval (samples resampled together, :data:`BOOTSTRAP` times)."""
+                     tuned_rows: Sequence[Mapping[str, Any]], seed: int = 0) -> dict[str, Any]:
+    """Start and winner on the held-out samples, paired by sample: the objective's statistic
+    (``start``, ``tuned``, ``diff``, ``ci_lo``, ``ci_hi``), the value the study minimized, i.e. with
+    the constraints' penalty (``value_*``), each constraint's statistic (``constraints_*``), with 95 %
+    paired percentile-bootstrap intervals of the differences (samples resampled together,
+    :data:`BOOTSTRAP` times)."""
     by_a = {r["sample"]: r for r in start_rows}
     by_b = {r["sample"]: r for r in tuned_rows}
     both = sorted(set(by_a) & set(by_b))  # pairs only (a held-out campaign cut short has fewer)
-    start_rows, tuned_rows = [by_a[i] for i in both], [by_b[i] for i in both]
+    ra, rb = [by_a[i] for i in both], [by_b[i] for i in both]
+    keys = ("start", "tuned", "diff", "ci_lo", "ci_hi", "value_start", "value_tuned", "value_diff",
+            "value_ci_lo", "value_ci_hi")
     if not both:
-        return dict.fromkeys(("start", "tuned", "diff", "ci_lo", "ci_hi"), math.nan) | {
-            "start_failed": 0, "tuned_failed": 0, "n": 0}
-    a = losses(start_rows, spec.objective)
-    b = losses(tuned_rows, spec.objective)
-    stat = spec.objective.statistic.of
+        return dict.fromkeys(keys, math.nan) | {"start_failed": 0, "tuned_failed": 0, "n": 0,
+                                                 "constraints_start": (), "constraints_tuned": ()}
+    obj, cons = spec.objective, spec.constraints
+    sa, sb = score_rows(ra, obj, cons), score_rows(rb, obj, cons)
     rng = np.random.default_rng(seed)
-    idx = rng.integers(0, a.size, size=(BOOTSTRAP, a.size))
-    diffs = np.array([stat(b[i]) - stat(a[i]) for i in idx])
-    lo, hi = np.quantile(diffs, [0.025, 0.975])
-    return {"start": stat(a), "tuned": stat(b), "diff": stat(b) - stat(a), "ci_lo": float(lo),
-            "ci_hi": float(hi),
-            "start_failed": sum(r["status"] in spec.objective.failed_statuses for r in start_rows),
-            "tuned_failed": sum(r["status"] in spec.objective.failed_statuses for r in tuned_rows),
-            "n": len(both)}
+    idx = rng.integers(0, len(both), size=(BOOTSTRAP, len(both)))
+    d_score, d_value = np.empty(BOOTSTRAP), np.empty(BOOTSTRAP)
+    for k, i in enumerate(idx):
+        xa, xb = score_rows([ra[j] for j in i], obj, cons), score_rows([rb[j] for j in i], obj, cons)
+        d_score[k], d_value[k] = xb.score - xa.score, xb.value - xa.value
+    lo, hi = np.quantile(d_score, [0.025, 0.975])
+    vlo, vhi = np.quantile(d_value, [0.025, 0.975])
+    def stats(s: Any) -> tuple[float, ...]:
+        return tuple(c.max_value + v for c, v in zip(cons, s.constraint_values, strict=True))
+
+    return {"start": sa.score, "tuned": sb.score, "diff": sb.score - sa.score, "ci_lo": float(lo),
+            "ci_hi": float(hi), "value_start": sa.value, "value_tuned": sb.value,
+            "value_diff": sb.value - sa.value, "value_ci_lo": float(vlo), "value_ci_hi": float(vhi),
+            "constraints_start": stats(sa), "constraints_tuned": stats(sb), "start_failed": sa.failed,
+            "tuned_failed": sb.failed, "n": len(both)}
 
 
 def _rows(path: Path) -> list[dict[str, Any]]:
@@ -222,7 +233,14 @@ def _heldout(spec: TuneSpec, held_dir: Path) -> list[str]:
           "| | start | tuned | tuned - start (95 % paired bootstrap CI) |", "|---|---|---|---|",
           f"| {o.statistic.label()} `{o.metric}` (objective) | {_fmt(ps['start'])} | {_fmt(ps['tuned'])} | "
           f"{_fmt(ps['diff'])} [{_fmt(ps['ci_lo'])}, {_fmt(ps['ci_hi'])}] |",
-          f"| failed runs | {ps['start_failed']} | {ps['tuned_failed']} | |", "",
+          *(f"| {c.statistic.label()} `{c.metric}` (constraint: <= {c.max_value:g}) | {_fmt(x)} | {_fmt(y)} | |"
+            for c, x, y in zip(spec.constraints, ps["constraints_start"], ps["constraints_tuned"],
+                               strict=True)),
+          *([f"| value minimized (objective + constraint penalty) | {_fmt(ps['value_start'])} | "
+             f"{_fmt(ps['value_tuned'])} | {_fmt(ps['value_diff'])} [{_fmt(ps['value_ci_lo'])}, "
+             f"{_fmt(ps['value_ci_hi'])}] |"] if spec.constraints else []),
+          f"| failed runs ({', '.join(o.failed_statuses)}) | {ps['start_failed']} | {ps['tuned_failed']} | |",
+          "",
           "Per-run paired differences (median of tuned - start with a 95 % bootstrap CI, Wilcoxon signed-rank "
           "p; convergence time: the Kaplan-Meier medians' difference and the log-rank p (unpaired), "
           "never-converged runs censored; failures (any campaign status but ok): exact McNemar; p "
@@ -248,11 +266,14 @@ def _heldout(spec: TuneSpec, held_dir: Path) -> list[str]:
         op = in_operation(ap, table.values["switching_share"], table.values["adaptive_range"])
         flies.append(f"{label}: {op}")
     md += ["", "In operation (held-out medians): " + "; ".join(flies) + "."]
-    better = ps["ci_hi"] < 0
-    md += ["", "**Verdict**: " + ("the winner beats the start on held-out samples (the objective's difference "
+    what = "value's (objective + constraint penalty)" if spec.constraints else "objective's"
+    better = ps["value_ci_hi"] < 0
+    md += ["", "**Verdict**: " + (f"the winner beats the start on held-out samples (the {what} difference "
                                   "interval lies below 0)." if better else
-                                  "not shown better than the start on held-out samples (the objective's "
-                                  "difference interval reaches 0 or above)."), ""]
+                                  f"not shown better than the start on held-out samples (the {what} "
+                                  "difference interval reaches 0 or above).")
+           + (" On the objective alone: " + ("better" if ps["ci_hi"] < 0 else "worse" if ps["ci_lo"] > 0 else
+                                               "not distinguished") + "." if spec.constraints else ""), ""]
     return md
 
 

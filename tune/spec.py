@@ -48,7 +48,8 @@ class SamplerKind(enum.Enum):
     """Tree-structured Parzen estimator (``optuna.samplers.TPESampler``, multivariate); constraints
     are passed to it as well as added to the value."""
     CMAES = "cmaes"
-    """CMA-ES (``optuna.samplers.CmaEsSampler``; the first trial, the start, is random-free)."""
+    """CMA-ES (``optuna.samplers.CmaEsSampler``): its distribution starts at the centre of the box
+    (Optuna 5 deprecates ``x0``); trial 0, the start, is flown as the reference all the same."""
 
 
 class StatisticKind(enum.Enum):
