@@ -86,6 +86,7 @@ def ranking(out: Path) -> None:
     interval, median RMSE, failures, p90 chattering, what it flies; then each start (arms 0, 2, 4...
     of the SPEC) against its winner (the arm after it)."""
     import csv
+    import json
     import math
 
     import numpy as np
@@ -93,11 +94,12 @@ def ranking(out: Path) -> None:
 
     from campaign.report import arm_tables, in_operation
     from campaign.runner import make_plan
-    from campaign.spec import load_spec
+    from campaign.spec import spec_from_toml
     from campaign.store import columns
     from tune.spec import Statistic, StatisticKind
 
-    spec = load_spec(out / "spec.toml")
+    meta = json.loads((out / "meta.json").read_text())  # relative files resolve where the SPEC was
+    spec = spec_from_toml((out / "spec.toml").read_text(), Path(meta["spec_dir"]), str(out / "spec.toml"))
     plan = make_plan(spec)
     arms = arm_tables(columns(pq.read_table(out / "runs.parquet")), spec)
     cvar = Statistic(StatisticKind.CVAR, 0.9).of
@@ -123,6 +125,14 @@ def ranking(out: Path) -> None:
     for r in pairs:  # each study's start (an even position in the SPEC) against its winner (the next arm)
         i = order.index(r["a"])
         if i % 2 == 0 and i + 1 < len(order) and order[i + 1] == r["b"]:
+            med, lo, hi = (100 * float(r[k]) for k in ("median_b_minus_a", "ci95_lo", "ci95_hi"))
+            print(f"| {r['a']} | {r['b']} | {med:.2f} [{lo:.2f}, {hi:.2f}] | {float(r['p_holm']):.2g} |")
+    print("\nThe tuned arms against each other (the same test, the same Holm correction):\n")
+    print("| A | B | median RMSE B - A (cm) [95 % CI] | p (Holm) |")
+    print("|---|---|---|---|")
+    tuned = {n for i, n in enumerate(order) if i % 2 == 1}
+    for r in pairs:
+        if r["a"] in tuned and r["b"] in tuned:
             med, lo, hi = (100 * float(r[k]) for k in ("median_b_minus_a", "ci95_lo", "ci95_hi"))
             print(f"| {r['a']} | {r['b']} | {med:.2f} [{lo:.2f}, {hi:.2f}] | {float(r['p_holm']):.2g} |")
 
